@@ -842,7 +842,9 @@ def estimate_s(sizes: Sizes, cores: int) -> float:
     base = 20.0 * (sizes.baseline_steps or 13637) / 13637 + 2.0
     base += 8.0 if sizes.tight_solve_ivp else 0.0
     compiles = 10 if sizes.side_passes else 5
-    return compiles * 8.0 + work + grad + base + 5.0 * (3 if sizes.side_passes else 1)
+    processes = 240.0 if sizes.side_passes else 0.0 if sizes.runs <= TINY.runs else 60.0
+    return (compiles * 8.0 + work + grad + base + 5.0 * (3 if sizes.side_passes else 1)
+            + processes)
 
 
 def run_bench(sizes_name: str = "full", *, tuned: bool = True, quiet: bool = False,
@@ -874,6 +876,13 @@ def run_bench(sizes_name: str = "full", *, tuned: bool = True, quiet: bool = Fal
         "throughput": default["throughput"]}
     report["ratios"] = _ratios(report)
     report["flops"] = _flops_summary(report, main["flops_count"])
+    report["process"] = None
+    if sizes_name != "tiny":
+        from .bench_process import process_figures
+
+        report["process"] = process_figures(
+            full=sizes_name == "full", repeats=2 if sizes_name == "full" else 1,
+            progress=None if quiet else _Progress())
     report["elapsed_s"] = time.perf_counter() - t0
     return report
 
@@ -995,6 +1004,10 @@ def format_report(r: dict) -> str:
                 f"(model {fv['model_flops_per_step']}), {fv['achieved_flops'] / 1e9:.2f} "
                 f"GFLOP/s = {_g(fv['fraction_of_peak'], '.1%')} of peak "
                 f"{_g((f['peak_fp64_flops'] or 0) / 1e9, '.1f')} GFLOP/s ({f['peak_how']})")
+    if r.get("process"):
+        from .bench_process import format_process
+
+        lines += format_process(r["process"])
     lines.append(f"(elapsed {r['elapsed_s']:.0f} s)")
     return "\n".join(lines)
 

@@ -37,10 +37,57 @@ def build_parser() -> argparse.ArgumentParser:
         mod = importlib.import_module(f".commands.{name}", __package__)
         p = mod.add_parser(sub)
         p.set_defaults(_run=mod.run)
+        _add_process_options(p)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def _add_process_options(p: argparse.ArgumentParser) -> None:
+    """Options every subcommand takes: the compilation cache and the timing split."""
+    g = p.add_argument_group("process")
+    g.add_argument("--no-cache", action="store_true",
+                   help="do not keep or load compiled kernels on disk (default: keep them "
+                        "in $RIDEJAX_CACHE_DIR or ~/.cache/ridejax/jax; RIDEJAX_CACHE=0 "
+                        "also turns it off)")
+    g.add_argument("--timings", action="store_true",
+                   help="print on stderr where the process's time went: start-up and "
+                        "imports, JAX tracing, lowering, compiling or loading from the "
+                        "cache, and the rest (the run itself, checks, output)")
+
+
+def _process_age_s() -> float | None:
+    """Seconds since this process started (Linux /proc), or None."""
+    try:
+        with open("/proc/self/stat") as f:
+            start_ticks = float(f.read().rpartition(")")[2].split()[19])
+        with open("/proc/uptime") as f:
+            uptime = float(f.read().split()[0])
+        return uptime - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _timings_line(startup_s: float | None, stats, total_s: float) -> str:
+    jax_s = stats.trace_s + stats.lower_s + stats.compile_s
+    start = f"start-up and imports {startup_s:.2f} s; " if startup_s is not None else ""
+    rest = total_s - jax_s
+    return (f"timings: {start}JAX {jax_s:.2f} s (tracing {stats.trace_s:.2f}, lowering "
+            f"{stats.lower_s:.2f}, compiling or loading {stats.compile_s:.2f}: "
+            f"{stats.compiles} program(s), {stats.cache_hits} from the cache); the rest "
+            f"{rest:.2f} s (the runs, checks and output); total "
+            f"{total_s + (startup_s or 0.0):.2f} s")
+
+
+def main(argv: list[str] | None = None, *, command_line: bool = False) -> int:
+    """Run one ``ridejax`` command; returns its exit status.
+
+    ``command_line=True`` (the console script, :func:`entry`) also turns on the
+    persistent compilation cache unless ``--no-cache`` or ``RIDEJAX_CACHE=0``; called
+    from Python (a notebook, the tests) the process's JAX settings are left alone.
+    """
+    import time
+
+    t_main = time.perf_counter()
+    startup = _process_age_s() if command_line else None
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
@@ -51,7 +98,24 @@ def main(argv: list[str] | None = None) -> int:
         with warnings.catch_warnings():
             if not args.debug:
                 warnings.showwarning = _one_line_warnings(prog)
-            return int(args._run(args) or 0)
+            if command_line and not args.no_cache and os.environ.get(
+                    "RIDEJAX_CACHE", "1") != "0":
+                from .xla_options import use_compilation_cache
+
+                use_compilation_cache()
+            stats0 = None
+            if args.timings:
+                from .xla_options import compile_stats
+
+                stats0 = compile_stats().snapshot()
+            try:
+                return int(args._run(args) or 0)
+            finally:
+                if stats0 is not None:
+                    from .xla_options import compile_stats
+
+                    print(_timings_line(startup, compile_stats().snapshot() - stats0,
+                                        time.perf_counter() - t_main), file=sys.stderr)
     except InputError as e:
         if args.debug:
             raise
@@ -96,7 +160,7 @@ def entry() -> None:
     from .xla_options import _configure_command_line
 
     _configure_command_line()  # before any computation: XLA reads its flags once
-    sys.exit(main())
+    sys.exit(main(command_line=True))
 
 
 if __name__ == "__main__":

@@ -127,6 +127,12 @@ class StaticReference(NamedTuple):
     ground: Float[Array, ""]
 
 
+# Serializable with jax.export (ridejax._aot keeps exported programs whose state holds them).
+jax.export.register_namedtuple_serialization(RoadInput, serialized_name="ridejax.RoadInput")
+jax.export.register_namedtuple_serialization(StaticReference,
+                                             serialized_name="ridejax.StaticReference")
+
+
 # fdlibm's __kernel_sin / __kernel_cos minimax coefficients (|r| <= pi/4, < 1 ulp).
 _SIN_C = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
           2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)

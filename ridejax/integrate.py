@@ -41,8 +41,10 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
+from ._aot import kept
 from .curves import PiecewiseLinear, _prepared
 from .dynamics import (
     EXACT,
@@ -60,7 +62,7 @@ from .dynamics import (
 from .equilibrium import static_equilibrium
 from .errors import InputError
 from .terrain import Terrain
-from .vehicle import Vehicle
+from .vehicle import Vehicle, physics_only
 
 __all__ = ["LEAD_FT", "DEFAULT_DT", "Road", "Trajectory", "make_road", "run_length",
            "steps_for", "simulate"]
@@ -208,7 +210,7 @@ def simulate(
     dt: float = DEFAULT_DT,
     n_steps: int | None = None,
     smoothing: Smoothing = EXACT,
-    checkpoint: bool = True,
+    checkpoint: bool | int = True,
     save: str = "all",
     unroll: int = 1,
 ) -> Trajectory:
@@ -237,21 +239,21 @@ def simulate(
     """
     if save not in ("all", "driver"):
         raise ValueError(f"save must be 'all' or 'driver', not {save!r}")
+    if _concrete((vehicle, road, speed)):
+        return _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save)
     run = _setup(vehicle, road, speed, dt, smoothing, n_steps)
+    _, _, out = run_block(run, run.carry, 0, run.n_steps, save, checkpoint=checkpoint,
+                          unroll=unroll)
+    return _trajectory(run, out, run.n_steps, dt, save)
 
-    def body(carry, k):
-        carry, (q, v, a0, driver, r0) = run.step(carry, k)
-        if save == "driver":
-            return carry, driver
-        return carry, (jnp.stack(q), jnp.stack(v), jnp.stack(a0), driver, r0.height)
 
-    body = jax.checkpoint(body) if checkpoint else body
-    _, out = jax.lax.scan(body, run.carry, jnp.arange(run.n_steps), unroll=unroll)
+def _trajectory(run: _Run, out, n: int, dt: float, save: str) -> Trajectory:
     if save == "driver":
         q = v = acc = road_h = None
         driver = out
     else:
         q, v, acc, driver, road_h = out
+    ts = jnp.arange(n) * dt
     ts = jnp.arange(run.n_steps) * dt
     return Trajectory(
         ts=ts,
@@ -268,35 +270,178 @@ def simulate(
     )
 
 
+def _sample_out(sample, save: str):
+    q, v, a0, driver, r0 = sample
+    if save == "driver":
+        return driver
+    return (jnp.stack(q), jnp.stack(v), jnp.stack(a0), driver, r0.height)
+
+
+def run_block(run: _Run, carry, k0, n: int, save: str = "all", *, fold=None, state=None,
+              checkpoint: bool | int = False, unroll: int = 1):
+    """``n`` steps (static) of ``run`` from step ``k0`` (may be traced), stored.
+
+    The loop every stored-signal path shares (:func:`simulate`, the eager block path,
+    :func:`ridejax.run.ride`).  ``fold(state, k, sample) -> state`` accumulates over the
+    samples (the ride metrics), starting from ``state``.  ``checkpoint``: False (reverse
+    mode stores every step's intermediates), True (each step rematerialised), or an int
+    ``K > 1`` (only the carry every ``K`` steps is kept; reverse mode recomputes a
+    block of ``K`` steps at a time and keeps its intermediates while it differentiates
+    it: memory ~ ``n / K`` carries + ``K`` steps' intermediates).
+
+    Returns:
+        ``(carry, state, samples)``: samples as ``save`` keeps them, leading axis ``n``.
+    """
+
+    def body(c, j):
+        sim, st = c
+        k = k0 + j
+        sim, sample = run.step(sim, k)
+        if fold is not None:
+            st = fold(st, k, sample)
+        return (sim, st), _sample_out(sample, save)
+
+    every = int(checkpoint) if checkpoint is not True and checkpoint is not False else 0
+    if every > 1 and n >= 2 * every:
+        n_blocks, tail = divmod(n, every)
+
+        @jax.checkpoint
+        def block(c, b):
+            return jax.lax.scan(body, c, b * every + jnp.arange(every), unroll=unroll)
+
+        c, out = jax.lax.scan(block, (carry, state), jnp.arange(n_blocks))
+        out = jax.tree.map(lambda x: x.reshape((n_blocks * every,) + x.shape[2:]), out)
+        if tail:
+            c, rest = jax.lax.scan(body, c, n_blocks * every + jnp.arange(tail))
+            out = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), out, rest)
+        carry, state = c
+        return carry, state, out
+    body = jax.checkpoint(body) if checkpoint else body
+    (carry, state), out = jax.lax.scan(body, (carry, state), jnp.arange(n), unroll=unroll)
+    return carry, state, out
+
+
+TABLE_BUCKET = 512
+"""Eager runs pad their profile tables to a multiple of this many points (level, so no
+height changes), so that courses of similar size share one compiled kernel: the
+bridged table's length depends on the profile, not only on its point count."""
+
+
+def _bucketed(road: Road) -> Road:
+    """``road`` with both tables extended level to a multiple of :data:`TABLE_BUCKET`.
+
+    Past its last point a profile is level anyway (``_Profile.at``: the last height, no
+    slope), so every height and slope a run sees is unchanged; ``length`` is kept.
+    """
+
+    def pad(t: Terrain) -> Terrain:
+        z = np.asarray(t.elevation, float)
+        n = -(-z.size // TABLE_BUCKET) * TABLE_BUCKET
+        return Terrain(np.concatenate([z, np.full(n - z.size, z[-1])]), float(t.spacing))
+
+    return Road(wheels=pad(road.wheels), ground=pad(road.ground), length=road.length)
+
+
+def _concrete(tree) -> bool:
+    """True when no leaf is being traced (an eager call, not under jit/vmap/grad)."""
+    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(tree))
+
+
+BLOCK_STEPS = 4096
+"""Steps per call of the eager block kernel (:func:`_simulate_eager`)."""
+
+
+@kept
+def _start(vehicle: Vehicle, road: Road, speed, dt: float, smoothing: Smoothing, static):
+    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    return run.carry, run.static
+
+
+@kept
+def _block(vehicle: Vehicle, road: Road, speed, static, carry, k0, dt: float,
+           smoothing: Smoothing, save: str):
+    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    carry, _, out = run_block(run, carry, k0, BLOCK_STEPS, save)
+    return carry, out
+
+
+def _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save) -> Trajectory:
+    """:func:`simulate` called eagerly: the same steps, by blocks of :data:`BLOCK_STEPS`.
+
+    The step count is a runtime value of a kernel compiled once per vehicle structure,
+    table size, ``dt``, smoothing and ``save``: a second call at another speed, or on
+    another profile with as many points, compiles nothing.  The carry passes from block
+    to block unchanged, so the samples are those of one scan (to rounding: XLA may fuse
+    a block differently from a whole loop).
+    """
+    if isinstance(road, Terrain):
+        road = make_road(vehicle, road)
+    veh = physics_only(vehicle)
+    speed = jnp.asarray(speed, dtype=float)
+    n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
+    road = _bucketed(road)
+    carry, static = _start(veh, road, speed, float(dt), smoothing, None)
+    parts = []
+    for b in range(math.ceil(n / BLOCK_STEPS)):
+        carry, out = _block(veh, road, speed, static, carry,
+                            jnp.asarray(b * BLOCK_STEPS, jnp.int32), float(dt), smoothing,
+                            save)
+        parts.append(out)
+    # Assembled in NumPy and handed over (no program compiled for each length).
+    out = jax.tree.map(lambda *xs: jax.device_put(np.concatenate([np.asarray(x) for x in xs])[:n]),
+                       *parts)
+    ts = np.arange(n) * dt
+    length = float(run_length(vehicle, road, speed))
+    q = v = acc = road_h = None
+    if save == "driver":
+        driver = out
+    else:
+        q, v, acc, driver, road_h = out
+    return Trajectory(ts=jax.device_put(ts), q=q, v=v, a=acc, road=road_h,
+                      driver_accel=driver, valid=jax.device_put(ts <= length + VALID_TOL_S),
+                      length_of_run=jax.device_put(np.float64(length)), speed=speed,
+                      static_residual=static[1], dt=float(dt))
+
+
 class _Run(NamedTuple):
     """A run made ready for the time loop (see :func:`_setup`)."""
 
     carry: tuple
     step: Callable
-    n_steps: int
+    n_steps: int | None
     length_of_run: Array
     speed: Array
     static_residual: Array
+    static: tuple  # (q_static, residual) of the static solve
 
 
 def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
-           n_steps: int | None) -> _Run:
+           n_steps: int | None, *, size: bool = True, static=None) -> _Run:
     """The initial carry and the RK4 step of one run, shared by every time loop.
 
     ``step(carry, k)`` advances from ``t_k = k dt`` to ``t_{k+1}`` and returns the new
     carry and the sample at ``t_k``: ``(q, v, a, driver, road)``, where ``q, v, a`` are
     tuples of per-dof scalars, ``driver`` the driver's vertical acceleration (ft/s^2)
-    and ``road`` the :class:`~ridejax.dynamics.RoadInput` at ``t_k``.
+    and ``road`` the :class:`~ridejax.dynamics.RoadInput` at ``t_k``.  ``k`` may be
+    traced, so the loop around ``step`` may have a runtime trip count.
+
+    ``n_steps=None`` with ``size=True`` sizes the run (needs concrete values); with
+    ``size=False`` the run's ``n_steps`` stays None (the caller loops by its own
+    count).  ``static=(q_static, residual)`` gives the static solve's result (from an
+    earlier call of :func:`ridejax.equilibrium.static_equilibrium` with the same
+    smoothing) instead of solving again.
     """
     if isinstance(road, Terrain):
         road = make_road(vehicle, road)
     speed = jnp.asarray(speed, dtype=float)
-    if n_steps is None:
+    if n_steps is None and size:
         n_steps = steps_for(vehicle, road, speed, dt)
     nd = n_dof(vehicle)
     nw = vehicle.n_wheels
 
-    q_static, residual = static_equilibrium(vehicle, JaxOps(smoothing))
+    if static is None:
+        static = static_equilibrium(vehicle, JaxOps(smoothing))
+    q_static, residual = static
     wheels = _Profile(road.wheels)
     ground = _Profile(road.ground) if vehicle.sprocket is not None else None
     ground0 = road.ground.elevation[0]
@@ -356,6 +501,6 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
 
     r_first = _road_at(vehicle, wheels, ground, speed, 0, dt, zeros)
     carry = (tuple(q0[i] for i in range(nd)), (zeros,) * nd, r_first)
-    return _Run(carry=carry, step=step, n_steps=int(n_steps),
+    return _Run(carry=carry, step=step, n_steps=None if n_steps is None else int(n_steps),
                 length_of_run=run_length(vehicle, road, speed), speed=speed,
-                static_residual=residual)
+                static_residual=residual, static=(q_static, residual))

@@ -47,6 +47,7 @@ __all__ = [
     "peak_g",
     "psd",
     "psd_area",
+    "psd_route_np",
     "rms_g",
 ]
 
@@ -129,8 +130,8 @@ def _trim(coeffs: tuple[float, ...] | np.ndarray) -> np.ndarray:
 def _abs2_at_jw(coeffs: np.ndarray, w: Array) -> Array:
     """|P(j w)|^2 for a real polynomial P (descending powers), in real arithmetic."""
     deg = len(coeffs) - 1
-    re = jnp.zeros_like(w)
-    im = jnp.zeros_like(w)
+    re = 0.0 * w  # NumPy or JAX, as w is
+    im = 0.0 * w
     for k, c in enumerate(coeffs):
         p = deg - k
         if c == 0.0:
@@ -664,6 +665,32 @@ def absorbed_power_psd_w(
     """
     f, s, df = _psd_with_df(accel_fps2, dt, valid_count)
     return jnp.sum(absorbed_power_weighting(f) * s) * df
+
+
+def psd_route_np(accel_fps2: np.ndarray, dt: float) -> tuple[float, float]:
+    """:func:`psd_area` and :func:`absorbed_power_psd_w` of one whole record, in NumPy.
+
+    The same periodogram (:func:`psd`) and weighting, for eager callers that see a
+    record of a new length on every call (:func:`ridejax.run.ride`): a jitted FFT would
+    compile once per length.
+
+    Returns:
+        ``(psd_area_fps2, absorbed_power_psd_w)``: the PSD area in ft/s^2 and the
+        absorbed power through the PSD, W.
+    """
+    x = np.asarray(accel_fps2, np.float64)
+    n = x.size
+    spec = np.fft.rfft(x - x.mean())
+    power = spec.real**2 + spec.imag**2
+    weight = np.full(power.size, 2.0)
+    weight[0] = 1.0
+    if n % 2 == 0:
+        weight[-1] = 1.0
+    s = power * (weight * dt / n)
+    df = 1.0 / (n * dt)
+    w = 2.0 * math.pi * np.arange(power.size) * df
+    h2 = (_abs2_at_jw(_trim(ABSORBED_POWER_NUM), w) / _abs2_at_jw(_trim(ABSORBED_POWER_DEN), w))
+    return float(np.sqrt(s.sum() * df)), float((h2 * s).sum() * df)
 
 
 # --------------------------------------------------------------------------- ISO 2631-1

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import math
 import os
 from pathlib import Path
 
@@ -19,19 +20,80 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._aot import kept
 from . import metrics
 from . import validate as _validate
 from ._io import atomic_savez, load_npz
 from .dynamics import EXACT, Smoothing
 from .errors import InputError
-from .integrate import DEFAULT_DT, Road, Trajectory, make_road, simulate, steps_for
+from .integrate import (
+    BLOCK_STEPS,
+    DEFAULT_DT,
+    VALID_TOL_S,
+    Road,
+    Trajectory,
+    _bucketed,
+    _setup,
+    make_road,
+    run_block,
+    steps_for,
+)
+from .streaming import RideAccumulator
 from .terrain import Terrain
 from .units import G, MPH
-from .vehicle import Vehicle
+from .vehicle import Vehicle, physics_only
 
 __all__ = ["RideResult", "ride", "load_vehicle", "record_items", "save_record", "load_record"]
 
-_simulate = eqx.filter_jit(simulate)
+@kept
+def _start(vehicle: Vehicle, road: Road, speed, static, dt: float, smoothing: Smoothing):
+    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    return run.carry, run.static, RideAccumulator.of(run, dt).init()
+
+
+@kept
+def _block(vehicle: Vehicle, road: Road, speed, static, carry, acc, k0, dt: float,
+           smoothing: Smoothing):
+    """``BLOCK_STEPS`` RK4 steps from step ``k0`` (a runtime value): the carry, the ride
+    metrics accumulated so far (:class:`~ridejax.streaming.RideAccumulator`) and the
+    samples."""
+    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    meter = RideAccumulator.of(run, dt)
+    carry, acc, out = run_block(run, carry, k0, BLOCK_STEPS, fold=meter.update, state=acc)
+    return carry, acc, out, meter.finish(acc)
+
+
+def _run_blocks(vehicle: Vehicle, road: Road, speed: float, n: int, dt: float,
+                smoothing: Smoothing, static) -> tuple[Trajectory, dict]:
+    """One run with every time history and its ride metrics, by blocks of steps.
+
+    The steps of :func:`ridejax.integrate.simulate` (run eagerly, as its block path)
+    with the metrics of :func:`ridejax.streaming.simulate_metrics` folded in: the step
+    count is a runtime value, so the kernel is compiled once per vehicle structure and
+    table size, whatever the speed or the run's length.  ``static`` is the static
+    solve's ``(q, residual)`` when the caller has it (the validation's), else None.
+    """
+    veh = physics_only(vehicle)
+    speed = jnp.asarray(speed, dtype=float)
+    road = _bucketed(road)
+    if static is not None:
+        static = tuple(jnp.asarray(x, dtype=float) for x in static)
+    carry, static, acc = _start(veh, road, speed, static, dt, smoothing)
+    parts = []
+    for b in range(math.ceil(n / BLOCK_STEPS)):
+        k0 = jnp.asarray(b * BLOCK_STEPS, jnp.int32)
+        carry, acc, out, met = _block(veh, road, speed, static, carry, acc, k0, dt,
+                                      smoothing)
+        parts.append(out)
+    q, v, a, driver, road_h = (np.concatenate([np.asarray(p[i]) for p in parts])[:n]
+                               for i in range(5))
+    ts = np.arange(n) * dt
+    length = float(met["length_of_run_s"])
+    traj = Trajectory(ts=ts, q=q, v=v, a=a, road=road_h, driver_accel=driver,
+                      valid=ts <= length + VALID_TOL_S, length_of_run=np.float64(length),
+                      speed=np.float64(speed), static_residual=np.float64(static[1]),
+                      dt=float(dt))
+    return traj, {k: float(x) for k, x in met.items()}
 
 
 def load_vehicle(name_or_path: str | os.PathLike) -> Vehicle:
@@ -235,13 +297,21 @@ def ride(
             dt = DEFAULT_DT if dt is None else _validate.as_step(dt)
         n = steps_for(vehicle, terrain, speed, dt)
         _validate.check_run_size(n, vehicle)
-        # Labels (name, card options) are static pytree fields: strip them so that
-        # vehicles differing only in name share one compiled run.
-        traj = _simulate(_validate.physics_only(vehicle), road, jnp.asarray(speed), dt=dt,
-                         n_steps=n, smoothing=smoothing)
+        static = ((check.static_q, check.static_residual_lb)
+                  if check is not None and smoothing == EXACT else None)
+        traj, streamed = _run_blocks(vehicle, road, speed, n, dt, smoothing, static)
         method = "rk4"
-    _validate.check_run(traj)
-    m = _metrics_of(traj)
+    if method == "rk4":
+        if streamed["run_ok"] < 0.5:
+            _validate.check_run(traj)  # raises, saying when and what
+        area_fps2, power_psd = metrics.psd_route_np(traj.driver_accel[traj.valid], traj.dt)
+        m = {"peak_g": streamed["peak_g"], "peak_g_30hz": streamed["peak_g_30hz"],
+             "rms_g": streamed["rms_g"], "psd_area_g": area_fps2 / G,
+             "absorbed_power_w": streamed["absorbed_power_w"],
+             "absorbed_power_psd_w": power_psd}
+    else:
+        _validate.check_run(traj)
+        m = _metrics_of(traj)
     return RideResult(
         vehicle=vehicle,
         terrain=terrain,

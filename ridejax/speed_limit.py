@@ -17,10 +17,9 @@ reaches the limit.  It is found in two stages:
    run below its crossing is good, and is ``"not determined"`` when a diverged run
    lies below it (the limit might have been reached there); the bad runs are named.
 2. **Refine.**  The Illinois variant of regula falsi inside each bracket, all brackets
-   in one batch per iteration, re-simulating at the trial speeds with a fixed
-   ``n_steps`` (the slowest bracket's run, or the grid's), so the iterations share one
-   compiled kernel: the grid's own when the brackets fill at least half of its chunk,
-   else one sized to the brackets (one more compile, far cheaper iterations).  The
+   in one batch per iteration, re-simulating at the trial speeds through the grid's own
+   compiled kernel (its step count is a runtime value, so an iteration costs the
+   brackets' own runs, not the grid's longest, and compiles nothing).  The
    bracket always holds a sign change, so it converges even where the metric is not
    smooth (peak g); it stops when every bracket is narrower than ``xtol_mph``.  A row
    whose trial run diverges stops there, ``"not determined"``, with that speed kept.
@@ -122,6 +121,7 @@ class Crossings:
             interpolated one (NaN where not reached).
         refined: whether ``speed_mph`` was refined by re-simulation.
         iterations: refinement iterations used (0 if not refined).
+        refine_runs: runs the refinement made (the grid's kernel, no compile).
         bad_mph: per row, the grid speeds whose runs diverged (not used), mph.
         refine_failed_mph: ``(R,)`` the trial speed whose refinement run diverged, mph
             (NaN: none; such a row is :data:`UNDETERMINED`).
@@ -135,6 +135,7 @@ class Crossings:
     speed_mph: np.ndarray
     refined: bool = False
     iterations: int = 0
+    refine_runs: int = 0
     bad_mph: list[tuple[float, ...]] = field(default_factory=list)
     refine_failed_mph: np.ndarray | None = None
 
@@ -539,8 +540,11 @@ class LimitSurface:
             "speeds_mph": [float(v) for v in g.speeds_mph],
             "refined": c.refined,
             "refine_iterations": c.iterations,
+            "refine_runs": c.refine_runs,
             "dt_s": g.dt,
             "n_steps": g.n_steps,
+            "executed_steps": g.executed_steps,
+            "useful_steps": g.useful_steps,
             "chunk_size": g.chunk_size,
             "chunks": g.chunks_total,
             "chunks_done": g.chunks_done,
@@ -583,23 +587,14 @@ def _surface(plan: Plan, names, labels, speeds_mph, *, metric: str, limit: float
         v = grid.speeds_mph
         k = np.array([int(np.searchsorted(v, cr.bracket_mph[i, 1])) for i in rows])
         f = grid[metric]
-        on, idx = plan, rows
-        if grid.chunks_total > 1 or (plan.chunk_size > 4 and 2 * len(rows) < plan.chunk_size):
-            # Few brackets for the grid's chunk (or a grid of several chunks): iterations
-            # on the grid's kernel would run whole chunks of the grid's longest runs for
-            # them, so one more compile (a kernel sized to the brackets, its runs as
-            # long as the slowest bracket's) costs less than they would.
-            on = Plan(plan.vehicle, [plan.roads[i] for i in rows],
-                      min_speed_mph=float(v[k - 1].min()), dt=plan.dt,
-                      smoothing=plan.smoothing, metric_fn=plan.metric_fn,
-                      chunk_size=len(rows), devices=plan.devices)
-            idx = list(range(len(rows)))
         failed: list = []
+        made = plan.runs_made
         speeds, it = refine_crossings(
-            on, idx, v[k - 1], v[k], f[rows, k - 1], f[rows, k], metric=metric,
+            plan, rows, v[k - 1], v[k], f[rows, k - 1], f[rows, k], metric=metric,
             limit=limit, xtol_mph=xtol_mph, failed=failed)
         cr.speed_mph[rows] = speeds
         cr.refined, cr.iterations = True, it
+        cr.refine_runs = plan.runs_made - made
         for j, x in failed:
             cr.status[rows[j]] = UNDETERMINED
             cr.refine_failed_mph[rows[j]] = x
@@ -616,7 +611,8 @@ def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metr
     dt = _checked(vehicle, terrains, dt, validate)
     plan = Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
                 smoothing=smoothing, chunk_size=chunk_size, memory_mb=memory_mb,
-                max_batch=len(terrains) * speeds_mph.size, devices=devices)
+                max_batch=len(terrains) * speeds_mph.size, devices=devices,
+                speeds_mph=speeds_mph)
     return _surface(plan, [t.name for t in terrains], [t.label for t in terrains],
                     speeds_mph, metric=metric, limit=float(limit), refine=refine,
                     xtol_mph=xtol_mph, progress=progress, kind=kind,

@@ -25,12 +25,24 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
+from ._aot import kept
 from .dynamics import EXACT, Smoothing
-from .integrate import DEFAULT_DT, VALID_TOL_S, Road, _setup
+from .integrate import (
+    DEFAULT_DT,
+    VALID_TOL_S,
+    Road,
+    _bucketed,
+    _concrete,
+    _setup,
+    make_road,
+    steps_for,
+)
 from .metrics import (
     ABSORBED_POWER_DEN,
     ABSORBED_POWER_NUM,
@@ -43,9 +55,9 @@ from .metrics import (
 from .terrain import Terrain
 from .units import G
 from .validate import OK, _sample_code
-from .vehicle import Vehicle
+from .vehicle import Vehicle, physics_only
 
-__all__ = ["simulate_metrics"]
+__all__ = ["simulate_metrics", "RideAccumulator"]
 
 _LOWPASS_ORDER = 4
 
@@ -63,53 +75,61 @@ class _Accumulators(NamedTuple):
     reason: Array  # its reason code (ridejax.validate)
 
 
-def simulate_metrics(
-    vehicle: Vehicle,
-    road: Road | Terrain,
-    speed,
-    *,
-    dt: float = DEFAULT_DT,
-    n_steps: int | None = None,
-    smoothing: Smoothing = EXACT,
-    checkpoint: bool = False,
-    lowpass_hz: float = 30.0,
-) -> dict:
-    """One run's ride metrics, accumulated in the time loop.  Pure; jit/vmap/grad compose.
+jax.export.register_namedtuple_serialization(_Accumulators,
+                                             serialized_name="ridejax.RideAccumulators")
 
-    Args:
-        vehicle, road, speed (ft/s), dt (s, static), n_steps (static), smoothing: as
-            :func:`ridejax.integrate.simulate`.
-        checkpoint: rematerialise each step in reverse mode (set it when
-            differentiating: memory then stays O(1) per step beyond the carry).
-        lowpass_hz: cutoff of the low-pass applied before ``peak_g_30hz``, Hz (static).
 
-    Returns:
-        ``{name: scalar}`` with :data:`ridejax.sweep.METRICS` (``absorbed_power_w`` W,
-        ``peak_g`` g, ``peak_g_30hz`` g, ``rms_g`` g, ``length_of_run_s`` s) and the
-        run's status: ``run_ok`` (1.0 / 0.0) and ``first_bad_time_s`` (s, inf when ok),
-        checked on every degree of freedom as :func:`ridejax.validate.run_status` does.
+class RideAccumulator(NamedTuple):
+    """The per-sample metric updates of one run, as a pair of pure functions' constants.
+
+    Shared by :func:`simulate_metrics` and the stored-signal run behind
+    :func:`ridejax.run.ride`, so that both give the same numbers from the same updates.
+    ``update(acc, k, sample)`` folds sample ``k`` (the step's ``(q, v, a, driver, road)``)
+    into the accumulators; ``finish(acc)`` gives the metrics.
     """
-    dt = float(dt)
-    run = _setup(vehicle, road, speed, dt, smoothing, n_steps)
-    power = _foh_constants(((ABSORBED_POWER_NUM, ABSORBED_POWER_DEN),), dt)
-    sections = _sos_sections(_LOWPASS_ORDER, float(lowpass_hz), dt)
-    t_end = run.length_of_run + VALID_TOL_S
 
-    def body(carry, k):
-        sim, acc = carry
-        sim, (q, v, a, driver, r) = run.step(sim, k)
-        valid = k * dt <= t_end
+    power: tuple
+    sections: tuple
+    dt: float
+    t_end: Array
+    length_of_run: Array
+
+    @classmethod
+    def of(cls, run, dt: float, lowpass_hz: float = 30.0) -> "RideAccumulator":
+        power = _foh_constants(((ABSORBED_POWER_NUM, ABSORBED_POWER_DEN),), dt)
+        sections = _sos_sections(_LOWPASS_ORDER, float(lowpass_hz), dt)
+        return cls(power, sections, float(dt), run.length_of_run + VALID_TOL_S,
+                   run.length_of_run)
+
+    def init(self) -> _Accumulators:
+        zero = jnp.zeros(())
+        return _Accumulators(
+            power_state=tuple(zero for _ in self.power[0]),
+            u_prev=zero,
+            lowpass_state=tuple((zero, zero) for _ in self.sections),
+            peak=zero,
+            peak_lowpass=zero,
+            sum_sq=zero,
+            sum_power=zero,
+            count=zero,
+            first_bad=jnp.asarray(-1, dtype=jnp.result_type(int)),
+            reason=jnp.asarray(OK, dtype=jnp.result_type(int)),
+        )
+
+    def update(self, acc: _Accumulators, k, sample) -> _Accumulators:
+        q, v, a, driver, r = sample
+        valid = k * self.dt <= self.t_end
         # Masked as the offline metrics mask their input (padding only after the run).
         u = jnp.where(valid, driver, 0.0)
         first = k == 0
-        x = _foh_step(power, acc.power_state, acc.u_prev, u)
+        x = _foh_step(self.power, acc.power_state, acc.u_prev, u)
         x = tuple(jnp.where(first, 0.0, xi) for xi in x)  # the filter starts from rest
-        y = _foh_output(power, x, u)
-        lp_state, y_lp = _sos_step(sections, acc.lowpass_state, u)
+        y = _foh_output(self.power, x, u)
+        lp_state, y_lp = _sos_step(self.sections, acc.lowpass_state, u)
         code = jnp.where(valid, _sample_code(jnp.stack(q), jnp.stack(v), jnp.stack(a),
                                              r.height, driver), OK)
         new_bad = (acc.first_bad < 0) & (code != OK)
-        acc = _Accumulators(
+        return _Accumulators(
             power_state=x,
             u_prev=u,
             lowpass_state=lp_state,
@@ -121,30 +141,84 @@ def simulate_metrics(
             first_bad=jnp.where(new_bad, k, acc.first_bad),
             reason=jnp.where(new_bad, code, acc.reason),
         )
-        return (sim, acc), None
 
-    zero = jnp.zeros(())
-    acc0 = _Accumulators(
-        power_state=tuple(zero for _ in power[0]),
-        u_prev=zero,
-        lowpass_state=tuple((zero, zero) for _ in sections),
-        peak=zero,
-        peak_lowpass=zero,
-        sum_sq=zero,
-        sum_power=zero,
-        count=zero,
-        first_bad=jnp.asarray(-1, dtype=jnp.result_type(int)),
-        reason=jnp.asarray(OK, dtype=jnp.result_type(int)),
-    )
-    body = jax.checkpoint(body) if checkpoint else body
-    (_, acc), _ = jax.lax.scan(body, (run.carry, acc0), jnp.arange(run.n_steps))
-    bad = acc.first_bad >= 0
-    return {
-        "absorbed_power_w": acc.sum_power / acc.count,
-        "peak_g": acc.peak / G,
-        "peak_g_30hz": acc.peak_lowpass / G,
-        "rms_g": jnp.sqrt(acc.sum_sq / acc.count) / G,
-        "length_of_run_s": run.length_of_run,
-        "run_ok": (~bad).astype(float),
-        "first_bad_time_s": jnp.where(bad, acc.first_bad * dt, jnp.inf),
-    }
+    def finish(self, acc: _Accumulators) -> dict:
+        bad = acc.first_bad >= 0
+        return {
+            "absorbed_power_w": acc.sum_power / acc.count,
+            "peak_g": acc.peak / G,
+            "peak_g_30hz": acc.peak_lowpass / G,
+            "rms_g": jnp.sqrt(acc.sum_sq / acc.count) / G,
+            "length_of_run_s": self.length_of_run,
+            "run_ok": (~bad).astype(float),
+            "first_bad_time_s": jnp.where(bad, acc.first_bad * self.dt, jnp.inf),
+        }
+
+
+def simulate_metrics(
+    vehicle: Vehicle,
+    road: Road | Terrain,
+    speed,
+    *,
+    dt: float = DEFAULT_DT,
+    n_steps=None,
+    smoothing: Smoothing = EXACT,
+    checkpoint: bool = False,
+    lowpass_hz: float = 30.0,
+) -> dict:
+    """One run's ride metrics, accumulated in the time loop.  Pure; jit/vmap/grad compose.
+
+    Args:
+        vehicle, road, speed (ft/s), dt (s, static), smoothing: as
+            :func:`ridejax.integrate.simulate`.
+        n_steps: steps to take: None (just enough for this run, needs concrete values),
+            a Python int (static: a ``scan``, reverse-differentiable), or an integer
+            array (a runtime value: a ``while`` loop whose trip count is data, so one
+            compiled kernel serves every run length; forward mode and values only, as
+            JAX has no reverse mode through a loop of unknown length).  Steps past the
+            run's own length are masked, so any ``n_steps`` that covers the run gives
+            the same metrics.  Under ``vmap`` give a runtime ``n_steps`` unbatched
+            (``in_axes=None``): a batched trip count makes every run take the longest.
+        checkpoint: rematerialise each step in reverse mode (set it when
+            differentiating: memory then stays O(1) per step beyond the carry).
+        lowpass_hz: cutoff of the low-pass applied before ``peak_g_30hz``, Hz (static).
+
+    Returns:
+        ``{name: scalar}`` with :data:`ridejax.sweep.METRICS` (``absorbed_power_w`` W,
+        ``peak_g`` g, ``peak_g_30hz`` g, ``rms_g`` g, ``length_of_run_s`` s) and the
+        run's status: ``run_ok`` (1.0 / 0.0) and ``first_bad_time_s`` (s, inf when ok),
+        checked on every degree of freedom as :func:`ridejax.validate.run_status` does.
+    """
+    dt = float(dt)
+    if _concrete((vehicle, road, speed, n_steps)):
+        # An eager call: one compiled kernel per vehicle structure and table size, the
+        # step count a runtime value (a second call at another speed compiles nothing).
+        if isinstance(road, Terrain):
+            road = make_road(vehicle, road)
+        n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
+        return _eager(physics_only(vehicle), _bucketed(road), jnp.asarray(speed, dtype=float),
+                      jnp.asarray(n, jnp.int32), dt, smoothing, float(lowpass_hz))
+    dynamic = n_steps is not None and not isinstance(n_steps, int | np.integer)
+    run = _setup(vehicle, road, speed, dt, smoothing, None if dynamic else n_steps,
+                 size=not dynamic)
+    meter = RideAccumulator.of(run, dt, lowpass_hz)
+
+    def body(k, carry):
+        sim, acc = carry
+        sim, sample = run.step(sim, k)
+        return sim, meter.update(acc, k, sample)
+
+    init = (run.carry, meter.init())
+    if dynamic:
+        _, acc = jax.lax.fori_loop(0, jnp.asarray(n_steps, jnp.int32), body, init)
+    else:
+        step = jax.checkpoint(body) if checkpoint else body
+        (_, acc), _ = jax.lax.scan(lambda c, k: (step(k, c), None), init,
+                                   jnp.arange(run.n_steps))
+    return meter.finish(acc)
+
+
+@kept
+def _eager(vehicle, road, speed, n_steps, dt, smoothing, lowpass_hz):
+    return simulate_metrics(vehicle, road, speed, dt=dt, n_steps=n_steps,
+                            smoothing=smoothing, lowpass_hz=lowpass_hz)

@@ -41,6 +41,7 @@ absorbed power is not batched: its frequency grid depends on each run's length.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -52,9 +53,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import metrics
-from .dynamics import EXACT, Smoothing
+from ._aot import kept
+from .dynamics import EXACT, Smoothing, n_dof
 from .errors import InputError
-from .integrate import DEFAULT_DT, Road, Trajectory, make_road, simulate, steps_for
+from .integrate import DEFAULT_DT, LEAD_FT, Road, Trajectory, make_road, simulate, steps_for
 from .streaming import simulate_metrics
 from .terrain import Terrain, rms_roughness_in
 from .units import MPH
@@ -74,6 +76,9 @@ __all__ = [
     "SweepInterrupted",
     "Plan",
     "chunk_size_for",
+    "grouped_chunk_size",
+    "run_steps",
+    "estimate",
     "grid_on_plan",
     "sweep",
     "parse_speeds",
@@ -191,7 +196,8 @@ def trace_count() -> int:
 def _one_run(vehicle, road, speed, dt, n_steps, smoothing, metric_fn):
     if metric_fn is ride_metrics:
         # The same numbers, accumulated in the time loop: no stored signal, 1.6x faster
-        # batched (ridejax.streaming), and every dof checked.
+        # batched (ridejax.streaming), and every dof checked.  n_steps may be a runtime
+        # value here (one kernel for every run length).
         return simulate_metrics(vehicle, road, speed, dt=dt, n_steps=n_steps,
                                 smoothing=smoothing)
     traj = simulate(vehicle, road, speed, dt=dt, n_steps=n_steps, smoothing=smoothing,
@@ -203,6 +209,15 @@ def _one_run(vehicle, road, speed, dt, n_steps, smoothing, metric_fn):
 def _kernel(vehicle, roads, speeds, dt, n_steps, smoothing, metric_fn):
     _TRACES[0] += 1  # runs at trace time only
     run = lambda r, v: _one_run(vehicle, r, v, dt, n_steps, smoothing, metric_fn)  # noqa: E731
+    return jax.vmap(run)(roads, speeds)
+
+
+@kept
+def _streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing):
+    """The default metrics with the chunk's step count as data (one trace per shape)."""
+    _TRACES[0] += 1  # runs at trace time only
+    run = lambda r, v: simulate_metrics(vehicle, r, v, dt=dt, n_steps=n_steps,  # noqa: E731
+                                        smoothing=smoothing)
     return jax.vmap(run)(roads, speeds)
 
 
@@ -229,7 +244,10 @@ def batched_metrics(
             them does not recompile).
         roads: a stacked Road (:func:`stack_roads`), leading axis ``B``.
         speeds_ftps: ``(B,)`` speeds, ft/s.
-        n_steps: samples per run (static), at least every run's own (:func:`batch_steps`).
+        n_steps: steps per run, at least every run's own (:func:`batch_steps`): a Python
+            int (static: one compile per value), or, with the default ``metric_fn``, an
+            integer array (a runtime trip count: one compiled kernel for every value;
+            every run of the batch takes that many steps, masked past its own end).
         dt: step, s (static).
         smoothing: curve smoothing (static).
         metric_fn: ``Trajectory -> dict of scalars`` (static; default
@@ -254,15 +272,25 @@ def batched_metrics(
     # only in them share the compiled kernel.
     vehicle = jax.tree.map(lambda x: jax.device_put(x, repl) if eqx.is_array(x) else x,
                            physics_only(vehicle))
+    if metric_fn is ride_metrics and not isinstance(n_steps, int | np.integer):
+        steps = jax.device_put(jnp.asarray(n_steps, jnp.int32), repl)
+        return _streaming_kernel(vehicle, roads, speeds, steps, float(dt), smoothing)
     return _kernel(vehicle, roads, speeds, float(dt), int(n_steps), smoothing, metric_fn)
 
 
 # -- sweeps over a grid ------------------------------------------------------------------
 
 
+def _road_bytes(plan_roads: Road) -> int:
+    """Bytes of one run's road tables in a stacked Road (both tables, float64)."""
+    return 8 * (int(plan_roads.wheels.elevation.shape[-1])
+                + int(plan_roads.ground.elevation.shape[-1]))
+
+
 def chunk_size_for(vehicle: Vehicle, n_steps: int, n_devices: int = 1,
-                   memory_mb: float = DEFAULT_MEMORY_MB, *, streaming: bool = False) -> int:
-    """Runs per chunk that keep one chunk's working arrays within ``memory_mb`` (MB).
+                   memory_mb: float = DEFAULT_MEMORY_MB, *, streaming: bool = False,
+                   road_points: int = 0) -> int:
+    """The most runs per chunk that keep one chunk's working arrays within ``memory_mb``.
 
     Stored signals (``streaming=False``: a custom ``metric_fn`` over the lean
     trajectory): per run and step the kernel holds about ``8 (6 N + 16)`` bytes (``N``
@@ -270,26 +298,83 @@ def chunk_size_for(vehicle: Vehicle, n_steps: int, n_devices: int = 1,
     temporaries; for the two-wheel jeep, about 200 B measured (the process's peak memory
     over its baseline, chunks of 32 runs of 140 000 steps) against this estimate's
     224 B).  Streaming (the default metrics, :mod:`ridejax.streaming`): nothing is kept
-    per step, so memory does not bound the chunk; it is cut at
-    :data:`MAX_CHUNK_STEPS` system-steps so that progress and an interrupt come
-    every few seconds.  The result is rounded down to a multiple of ``n_devices``, and
-    is at least ``n_devices``.
+    per step; a run holds its road tables (``road_points`` points of 8 B, both tables,
+    gathered per chunk, plus the gather's copy) and its state (a few hundred bytes), so
+    ``memory_mb`` binds only for very long tables; the chunk is also cut at
+    :data:`MAX_CHUNK_STEPS` system-steps so that progress and an interrupt come every
+    few seconds.  The result is rounded down to a multiple of ``n_devices``, and is at
+    least ``n_devices``.
     """
+    budget = memory_mb * 1e6
     if streaming:
-        k = int(MAX_CHUNK_STEPS // max(1, n_steps))
+        per_run = 16.0 * road_points + 64.0 * (4 * n_dof(vehicle) + 32)
+        k = int(min(MAX_CHUNK_STEPS // max(1, n_steps), budget // per_run))
     else:
         per_run = 8.0 * (6 * vehicle.n_wheels + 16) * n_steps
-        k = int(memory_mb * 1e6 // per_run)
+        k = int(budget // per_run)
     return max(n_devices, (k // n_devices) * n_devices)
+
+
+LENGTH_WASTE = 0.10
+"""Executed steps may exceed the runs' own by this fraction when runs share a chunk."""
+
+_HALF_BATCH = 1.6
+"""Runs per device at which the batched kernel reaches half its peak rate (jeep, CPU:
+one run per device steps at ~40 % of a full batch's rate): the chunk-size choice
+weighs executed steps by ``1 + _HALF_BATCH / runs_per_device``."""
+
+
+def run_steps(vehicle: Vehicle, lengths_ft, speeds_ftps, dt: float) -> np.ndarray:
+    """Steps of each run, ``floor(T / dt) + 1`` (:func:`ridejax.integrate.steps_for`),
+    vectorized over road lengths (ft) and speeds (ft/s)."""
+    t = (np.asarray(lengths_ft, float) + float(vehicle.wheelbase) + 2.0 * LEAD_FT) / \
+        np.asarray(speeds_ftps, float)
+    return np.floor(t / dt + 1e-9).astype(np.int64) + 1
+
+
+def _executed(sorted_steps: np.ndarray, b: int) -> int:
+    """Steps executed when runs sorted longest first share chunks of ``b`` (each chunk
+    runs its longest; the last is padded to ``b``)."""
+    return int(b * sorted_steps[::b].sum())
+
+
+def grouped_chunk_size(steps, n_devices: int, cap: int, *,
+                       waste: float = LENGTH_WASTE) -> int:
+    """Runs per chunk for runs of these step counts grouped by length (longest first).
+
+    Among multiples of ``n_devices`` up to ``cap``, those whose executed steps stay
+    within ``1 + waste`` of the useful ones, the one with the least modelled time
+    (executed steps weighted by ``1 + _HALF_BATCH / runs_per_device``); ``n_devices``
+    when none does.
+    """
+    s = np.sort(np.asarray(steps, np.int64))[::-1]
+    useful = int(s.sum())
+    top = max(n_devices, min(int(cap), math.ceil(s.size / n_devices) * n_devices))
+    best, best_cost = n_devices, math.inf
+    for b in range(n_devices, top + 1, n_devices):
+        ex = _executed(s, b)
+        if ex > (1.0 + waste) * useful:
+            continue
+        cost = ex * (1.0 + _HALF_BATCH * n_devices / b)
+        if cost < best_cost:
+            best, best_cost = b, cost
+    return best
 
 
 class Plan:
     """A vehicle and a set of roads made ready for batched runs (eager set-up).
 
-    Holds the bridged roads stacked to common table lengths, the static ``n_steps``,
-    the chunk size and the kernel's static settings, so that every call of
-    :meth:`evaluate` (a grid, then root-refinement iterations at other speeds) reuses
-    one compiled kernel: same shapes, same statics, only values change.
+    Holds the bridged roads stacked to common table lengths, the chunk size and the
+    kernel's static settings, so that every call of :meth:`evaluate` (a grid, then
+    root-refinement iterations at other speeds) reuses one compiled kernel: same
+    shapes, same statics, only values change.
+
+    With the default metrics (streaming) the step count is a runtime value: each call
+    sorts its runs by length and cuts them into chunks of ``chunk_size`` runs of
+    near-equal length, and each chunk takes its own longest run's steps, so a speed
+    sweep executes close to the steps its runs need (:attr:`executed_steps`,
+    :attr:`useful_steps`).  With a custom ``metric_fn`` (a stored signal, so a static
+    length) every run takes ``n_steps``.
 
     Args:
         vehicle: the vehicle.
@@ -297,12 +382,16 @@ class Plan:
         min_speed_mph: the slowest speed any call will ask for, mph; it sets
             ``n_steps`` (the longest run) unless ``n_steps`` is given.
         dt, smoothing, metric_fn, devices: as :func:`batched_metrics`.
-        n_steps: samples per run (static); default the longest run's.
+        n_steps: samples per run with a custom ``metric_fn`` (static); default the
+            longest run's.  With the default metrics, an upper bound used for sizing.
         chunk_size: runs per compiled call, rounded up to a multiple of the device
-            count; default from ``memory_mb`` (:func:`chunk_size_for`).
+            count; default from the runs' lengths (:func:`grouped_chunk_size`, given
+            ``speeds_mph``) within ``memory_mb`` (:func:`chunk_size_for`).
         memory_mb: bound on one chunk's working memory, MB.
         max_batch: the largest number of runs one call will ask for; the chunk is never
             larger than this (rounded up to the device count).
+        speeds_mph: the grid's speeds, mph (every road at every speed): the lengths the
+            default chunk size is chosen for.
     """
 
     def __init__(self, vehicle: Vehicle, terrains: Sequence[Terrain | Road], *,
@@ -310,20 +399,34 @@ class Plan:
                  metric_fn: Callable[[Trajectory], dict] = ride_metrics,
                  n_steps: int | None = None, chunk_size: int | None = None,
                  memory_mb: float = DEFAULT_MEMORY_MB, max_batch: int | None = None,
-                 devices=None):
+                 devices=None, speeds_mph=None):
         self.vehicle = vehicle
         self.roads = prepare_roads(vehicle, terrains)
         self.stacked = stack_roads(self.roads)
+        self.lengths_ft = np.array([float(r.length) for r in self.roads])
         self.dt, self.smoothing, self.metric_fn = float(dt), smoothing, metric_fn
+        # RIDEJAX_SWEEP_PADDED=1: the pre-0.2 path (every run padded to the longest, a
+        # static step count), kept as the benchmark's baseline; same numbers.
+        self.streaming = (metric_fn is ride_metrics
+                          and os.environ.get("RIDEJAX_SWEEP_PADDED", "0") != "1")
         self.devices = devices
         self.n_devices = len(jax.devices() if devices is None else devices)
         if n_steps is None:
             n_steps = batch_steps(vehicle, self.roads, float(min_speed_mph) * MPH, dt)
         self.n_steps = int(n_steps)
+        self.executed_steps = 0
+        self.useful_steps = 0
+        self.runs_made = 0
         if chunk_size is None:
             chunk_size = chunk_size_for(vehicle, self.n_steps, self.n_devices, memory_mb,
-                                        streaming=metric_fn is ride_metrics)
-            if max_batch is not None and max_batch > chunk_size:
+                                        streaming=metric_fn is ride_metrics,
+                                        road_points=_road_bytes(self.stacked) // 8)
+            if self.streaming and speeds_mph is not None:
+                v = np.asarray(speeds_mph, float) * MPH
+                steps = run_steps(vehicle, np.repeat(self.lengths_ft, v.size),
+                                  np.tile(v, len(self.roads)), self.dt)
+                chunk_size = grouped_chunk_size(steps, self.n_devices, chunk_size)
+            elif max_batch is not None and max_batch > chunk_size:
                 # As few chunks as the bound allows, of equal size: 300 runs under a
                 # bound of 285 are two chunks of 150, not 285 + 15 padded to 285.
                 n_chunks = math.ceil(max_batch / chunk_size)
@@ -332,9 +435,44 @@ class Plan:
             chunk_size = min(int(chunk_size), int(max_batch))
         self.chunk_size = int(math.ceil(max(1, int(chunk_size)) / self.n_devices)
                               * self.n_devices)
+        # Placed once: the vehicle replicated on every device, the tables on the host
+        # (each chunk gathers its rows there and sends them sharded in one transfer).
+        mesh = _mesh(devices)
+        self._shard = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+        self._repl = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+        self._vehicle = jax.tree.map(lambda x: jax.device_put(x, self._repl)
+                                     if eqx.is_array(x) else x, physics_only(vehicle))
+        self._host = jax.tree.map(np.asarray, self.stacked)
+
+    def _chunk(self, sel, speeds_ftps, n):
+        """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``."""
+        roads = jax.device_put(jax.tree.map(lambda x: x[sel], self._host), self._shard)
+        speeds = jax.device_put(np.asarray(speeds_ftps, float), self._shard)
+        if self.streaming:
+            steps = jax.device_put(np.int32(n), self._repl)
+            return _streaming_kernel(self._vehicle, roads, speeds, steps, self.dt,
+                                     self.smoothing)
+        return _kernel(self._vehicle, roads, speeds, self.dt, int(n), self.smoothing,
+                       self.metric_fn)
 
     def n_chunks(self, n_runs: int) -> int:
         return math.ceil(n_runs / self.chunk_size)
+
+    def schedule(self, terrain_index, speeds_ftps) -> tuple[np.ndarray, np.ndarray]:
+        """The order runs are made in and each chunk's step count.
+
+        Returns:
+            ``(order, chunk_steps)``: run indices, longest first with the default
+            metrics (as given otherwise), and the steps each chunk executes.
+        """
+        ti = np.asarray(terrain_index, dtype=int).ravel()
+        v = np.asarray(speeds_ftps, dtype=float).ravel()
+        c = self.chunk_size
+        if not self.streaming:
+            return np.arange(ti.size), np.full(self.n_chunks(ti.size), self.n_steps)
+        steps = run_steps(self.vehicle, self.lengths_ft[ti], v, self.dt)
+        order = np.argsort(-steps, kind="stable")
+        return order, steps[order][::c]
 
     def evaluate(self, terrain_index, speeds_ftps, *, out: dict | None = None,
                  on_chunk: Callable[[int, int], None] | None = None) -> dict:
@@ -353,19 +491,22 @@ class Plan:
         total = ti.size
         out = {} if out is None else out
         c = self.chunk_size
+        order, chunk_steps = self.schedule(ti, v)
+        if self.streaming:
+            self.useful_steps += int(run_steps(self.vehicle, self.lengths_ft[ti], v,
+                                               self.dt).sum())
         for k in range(self.n_chunks(total)):
             # The last chunk is padded by repeating its final run: one shape for all.
-            idx = np.minimum(np.arange(k * c, (k + 1) * c), total - 1)
-            sel = ti[idx]
-            roads = jax.tree.map(lambda x, sel=sel: x[sel], self.stacked)
-            res = batched_metrics(self.vehicle, roads, v[idx], n_steps=self.n_steps,
-                                  dt=self.dt, smoothing=self.smoothing,
-                                  metric_fn=self.metric_fn, devices=self.devices)
+            idx = order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]
+            res = self._chunk(ti[idx], v[idx], chunk_steps[k])
             n_keep = min(c, total - k * c)
+            dest = idx[:n_keep]
             for name, val in res.items():
                 if name not in out:
                     out[name] = np.full(total, np.nan)
-                out[name][k * c : k * c + n_keep] = np.asarray(val)[:n_keep]
+                out[name][dest] = np.asarray(val)[:n_keep]
+            self.executed_steps += c * int(chunk_steps[k])
+            self.runs_made += n_keep
             if on_chunk is not None:
                 on_chunk(k * c + n_keep, total)
         return out
@@ -386,6 +527,8 @@ class SweepResult:
         n_devices: devices the batch axis was sharded over.
         wall_s: wall time of the sweep, s (compile included).
         first_chunk_s: wall time of the first chunk (tracing and compiling included), s.
+        executed_steps, useful_steps: system-steps the kernel executed for the grid, and
+            those its runs needed (their ratio is the padding overhead).
     """
 
     speeds_mph: np.ndarray
@@ -401,6 +544,8 @@ class SweepResult:
     n_devices: int
     wall_s: float = 0.0
     first_chunk_s: float = 0.0
+    executed_steps: int = 0
+    useful_steps: int = 0
 
     @property
     def complete(self) -> bool:
@@ -419,38 +564,67 @@ class SweepInterrupted(KeyboardInterrupt):
         self.partial = partial
 
 
-class _Progress:
-    """tqdm if it is installed, else a one-line counter on stderr; or nothing."""
+NOMINAL_RATE = 4.0e7
+"""Steps per second per device times degrees of freedom of the batched kernel (2-core
+Zen 2 box, float64: the jeep's 4 dof at 1.15e7 steps/s per device, a six-wheel tracked
+vehicle's 8 at 4.4e6): the basis of the estimate printed before a long sweep."""
 
-    def __init__(self, total: int, enabled: bool, desc: str):
-        self.total, self.n, self.bar, self.enabled, self.desc = total, 0, None, enabled, desc
+
+def estimate(plan: Plan, terrain_index, speeds_ftps) -> dict:
+    """What a sweep will do before it does it: runs, steps, chunks and a time estimate.
+
+    Returns:
+        ``{"runs", "useful_steps", "executed_steps", "chunks", "chunk_size", "devices",
+        "estimated_s"}``; ``estimated_s`` (s) is the simulation alone at
+        :data:`NOMINAL_RATE`, not the compile (seconds once cached).
+    """
+    ti = np.asarray(terrain_index, dtype=int).ravel()
+    v = np.asarray(speeds_ftps, dtype=float).ravel()
+    _, chunk_steps = plan.schedule(ti, v)
+    executed = int(plan.chunk_size * np.sum(chunk_steps))
+    useful = (int(run_steps(plan.vehicle, plan.lengths_ft[ti], v, plan.dt).sum())
+              if plan.streaming else executed)
+    rate = NOMINAL_RATE * plan.n_devices / n_dof(plan.vehicle)
+    return {"runs": int(ti.size), "useful_steps": useful, "executed_steps": executed,
+            "chunks": int(chunk_steps.size), "chunk_size": plan.chunk_size,
+            "devices": plan.n_devices, "estimated_s": executed / rate}
+
+
+def describe_estimate(e: dict, desc: str) -> str:
+    """One line for :func:`estimate`'s result."""
+    return (f"{desc}: {e['runs']} runs, {e['useful_steps'] / 1e6:.3g} M steps "
+            f"({e['executed_steps'] / max(1, e['useful_steps']):.3f} x executed, "
+            f"{e['chunks']} chunk(s) of {e['chunk_size']} on {e['devices']} device(s)); "
+            f"about {e['estimated_s']:.2g} s of simulation, plus compiling (up to about a "
+            "minute the first time, seconds once the compiled kernel is cached)")
+
+
+class _Progress:
+    """A progress bar counting system-steps (tqdm.auto: a terminal or Jupyter), or nothing.
+
+    Its total is the sweep's executed steps, so the time left it shows is honest
+    whether the long runs come first (they do) or not.
+    """
+
+    def __init__(self, total_steps: int, runs: int, enabled: bool, desc: str):
+        self.bar = None
         if not enabled:
             return
-        try:
-            from tqdm import tqdm  # optional
-        except ImportError:
-            tqdm = None
-        if tqdm is not None:
-            self.bar = tqdm(total=total, desc=desc, unit="run", file=sys.stderr)
-        else:
-            self._print()
+        from tqdm.auto import tqdm
 
-    def _print(self):
-        print(f"\r{self.desc}: {self.n}/{self.total} runs", end="", file=sys.stderr,
-              flush=True)
+        self.bar = tqdm(total=total_steps, desc=desc, unit="step", unit_scale=True,
+                        file=sys.stderr, dynamic_ncols=True, leave=False)
+        self.runs = runs
+        self.bar.set_postfix_str(f"0/{runs} runs")
 
-    def to(self, n: int):
+    def to(self, steps: int, runs_done: int):
         if self.bar is not None:
-            self.bar.update(n - self.n)
-        self.n = n
-        if self.bar is None and self.enabled:
-            self._print()
+            self.bar.update(steps - self.bar.n)
+            self.bar.set_postfix_str(f"{runs_done}/{self.runs} runs", refresh=False)
 
     def close(self):
         if self.bar is not None:
             self.bar.close()
-        elif self.enabled:
-            print(file=sys.stderr, flush=True)
 
 
 def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds_mph, *,
@@ -469,13 +643,21 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
         values=values, n_steps=plan.n_steps, dt=plan.dt, chunk_size=plan.chunk_size,
         chunks_done=0, chunks_total=plan.n_chunks(total), n_devices=plan.n_devices,
     )
-    bar = _Progress(total, progress is True, desc)
+    ti = np.repeat(np.arange(n_t), n_s)
+    vi = np.tile(np.arange(n_s), n_t)
+    ex0, us0 = plan.executed_steps, plan.useful_steps
+    bar = None
+    if progress is True:
+        est = estimate(plan, ti, speeds_mph[vi] * MPH)
+        print(describe_estimate(est, desc), file=sys.stderr, flush=True)
+        bar = _Progress(est["executed_steps"], total, True, desc)
 
     def on_chunk(done, tot):
         result.chunks_done += 1
         if result.chunks_done == 1:
             result.first_chunk_s = time.perf_counter() - t0
-        bar.to(done)
+        if bar is not None:
+            bar.to(plan.executed_steps - ex0, done)
         if callable(progress):
             progress(done, tot)
 
@@ -484,18 +666,21 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
             values[k] = v.reshape(n_t, n_s)
 
     # Flat order is terrain-major: run e is (terrain e // S, speed e % S).
-    ti = np.repeat(np.arange(n_t), n_s)
-    vi = np.tile(np.arange(n_s), n_t)
+
+    def finish():
+        if bar is not None:
+            bar.close()
+        reshape()
+        result.wall_s = time.perf_counter() - t0
+        result.executed_steps = plan.executed_steps - ex0
+        result.useful_steps = plan.useful_steps - us0
+
     try:
         plan.evaluate(ti, speeds_mph[vi] * MPH, out=flat, on_chunk=on_chunk)
     except KeyboardInterrupt:
-        bar.close()
-        reshape()
-        result.wall_s = time.perf_counter() - t0
+        finish()
         raise SweepInterrupted(result) from None
-    bar.close()
-    reshape()
-    result.wall_s = time.perf_counter() - t0
+    finish()
     return result
 
 
@@ -536,8 +721,9 @@ def sweep(
             count); default from ``memory_mb`` (:func:`chunk_size_for`), at most the
             whole grid.
         memory_mb: bound on one chunk's working memory, MB.
-        progress: True for a progress bar (tqdm if installed, else a stderr counter),
-            or a callable ``(runs_done, runs_total)`` called after each chunk.
+        progress: True for a one-line estimate (runs, steps, time) and a progress bar
+            counting steps on stderr (``tqdm.auto``: a terminal or a Jupyter widget), or a
+            callable ``(runs_done, runs_total)`` called after each chunk.
         devices: devices to shard over (default all).
 
     Returns:
@@ -559,7 +745,8 @@ def sweep(
     plan = Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
                 smoothing=smoothing, metric_fn=metric_fn, n_steps=n_steps,
                 chunk_size=chunk_size, memory_mb=memory_mb,
-                max_batch=len(terrains) * speeds_mph.size, devices=devices)
+                max_batch=len(terrains) * speeds_mph.size, devices=devices,
+                speeds_mph=speeds_mph)
     return grid_on_plan(plan, [t.name for t in terrains], [t.label for t in terrains],
                         speeds_mph, progress=progress)
 

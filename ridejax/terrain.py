@@ -18,6 +18,7 @@ import os
 from pathlib import Path
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -38,6 +39,16 @@ __all__ = [
 ]
 
 
+def _as_device(x, ndmin: int):
+    """``x`` as a float array: concrete values are put on the device as they are
+    (``jnp.asarray`` of a NumPy array compiles a copy program for every new shape),
+    traced ones converted in the trace."""
+    if isinstance(x, jax.core.Tracer):
+        x = jnp.asarray(x, dtype=float)
+        return jnp.atleast_1d(x) if ndmin else x
+    return jax.device_put(np.array(x, dtype=np.float64, ndmin=ndmin))
+
+
 class Terrain(eqx.Module):
     """A ground profile.
 
@@ -54,8 +65,8 @@ class Terrain(eqx.Module):
     name: str = eqx.field(static=True, default="")
 
     def __init__(self, elevation, spacing, label: str = "", name: str = ""):
-        self.elevation = jnp.atleast_1d(jnp.asarray(elevation, dtype=float))
-        self.spacing = jnp.asarray(spacing, dtype=float)
+        self.elevation = _as_device(elevation, 1)
+        self.spacing = _as_device(spacing, 0)
         self.label = label
         self.name = name
 

@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
+from ._aot import kept
 from .curves import PiecewiseLinear
 from .dynamics import (
     EXACT,
@@ -52,7 +53,7 @@ from .errors import InputError, SimulationError, warn
 from .integrate import DEFAULT_DT, Trajectory
 from .terrain import Terrain
 from .units import INCH, G
-from .vehicle import CardOptions, Damper, Vehicle
+from .vehicle import Damper, Vehicle, physics_only
 
 __all__ = [
     "STEP_MARGIN",
@@ -125,23 +126,6 @@ _ANGLE_LIMIT = 0.5 * math.pi  # a pitch-plane model past 90 degrees means nothin
 
 
 # -- helpers ---------------------------------------------------------------------------
-
-
-def physics_only(vehicle: Vehicle) -> Vehicle:
-    """The vehicle without its labels (name, card options, printed curve ends).
-
-    Those static fields do not enter the equations but are part of the pytree's
-    structure, so a jitted function would recompile for every vehicle name.  Pass
-    ``physics_only(v)`` to jitted code that is called for many vehicles.
-    """
-
-    def strip(c):
-        if isinstance(c, PiecewiseLinear) and c.last_end != 100.0:
-            return dataclasses.replace(c, last_end=100.0)
-        return c
-
-    v = jax.tree.map(strip, vehicle, is_leaf=lambda c: isinstance(c, PiecewiseLinear))
-    return dataclasses.replace(v, name="", options=CardOptions())
 
 
 def _f(x) -> float:
@@ -261,7 +245,7 @@ def _stiffest(vehicle: Vehicle) -> Vehicle:
     return dataclasses.replace(vehicle, wheels=wheels)
 
 
-@eqx.filter_jit
+@kept
 def _linearise(vehicle: Vehicle):
     """Static state, its residual, deflections, and the Jacobians of the vector field.
 

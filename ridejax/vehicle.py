@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -26,7 +27,8 @@ from jaxtyping import Array, Float
 from .curves import PiecewiseLinear
 from .errors import InputError
 
-__all__ = ["Damper", "Wheel", "Tandem", "Sprocket", "Hitch", "CardOptions", "Vehicle"]
+__all__ = ["Damper", "Wheel", "Tandem", "Sprocket", "Hitch", "CardOptions", "Vehicle",
+           "physics_only"]
 
 Scalar = Float[Array, ""]
 
@@ -246,3 +248,20 @@ class Vehicle(eqx.Module):
             "tire_diameter_in": float(self.tire_diameter) * 12.0,
             "leveled": self.leveled,
         }
+
+
+def physics_only(vehicle: Vehicle) -> Vehicle:
+    """The vehicle without its labels (name, card options, printed curve ends).
+
+    Those static fields do not enter the equations but are part of the pytree's
+    structure, so a jitted function would recompile for every vehicle name.  Pass
+    ``physics_only(v)`` to jitted code that is called for many vehicles.
+    """
+
+    def strip(c):
+        if isinstance(c, PiecewiseLinear) and c.last_end != 100.0:
+            return dataclasses.replace(c, last_end=100.0)
+        return c
+
+    v = jax.tree.map(strip, vehicle, is_leaf=lambda c: isinstance(c, PiecewiseLinear))
+    return dataclasses.replace(v, name="", options=CardOptions())

@@ -20,10 +20,15 @@ XLA's defaults.  In a notebook or script, call them right after ``import ridejax
 from __future__ import annotations
 
 import os
+import tempfile
+import threading
 import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
 
 __all__ = ["FAST_CPU_LOOPS_OPTION", "FAST_CPU_LOOPS_FLAG", "use_fast_cpu_loops",
-           "use_cpu_devices"]
+           "use_cpu_devices", "default_cache_dir", "use_compilation_cache", "CompileStats",
+           "compile_stats"]
 
 FAST_CPU_LOOPS_OPTION = "xla_cpu_small_while_loop_byte_threshold=1000000000"
 """The backend option: loops with up to 1 GB of state per iteration are one kernel."""
@@ -121,3 +126,131 @@ def _configure_command_line() -> None:
         return
     use_fast_cpu_loops()
     use_cpu_devices()
+
+
+# -- the persistent compilation cache ----------------------------------------------------
+
+CACHE_DIR_ENV = "RIDEJAX_CACHE_DIR"
+"""Environment variable: the folder of ridejax's compilation cache."""
+
+CACHE_SWITCH_ENV = "RIDEJAX_CACHE"
+"""Environment variable: ``0`` turns the ``ridejax`` command's compilation cache off."""
+
+
+def default_cache_dir() -> Path:
+    """Where compiled kernels are kept: ``$RIDEJAX_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/ridejax/jax``, else ``~/.cache/ridejax/jax``."""
+    if os.environ.get(CACHE_DIR_ENV):
+        return Path(os.environ[CACHE_DIR_ENV]).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "ridejax" / "jax"
+
+
+def use_compilation_cache(path: str | os.PathLike | None = None) -> Path | None:
+    """Keep compiled XLA programs on disk, so a later process loads instead of compiling.
+
+    Turns on JAX's persistent compilation cache (``jax_compilation_cache_dir``) in
+    ``path`` (default :func:`default_cache_dir`), for every program however fast it
+    compiled: a ``ridejax ride`` compiles a few programs of 0.1-3 s each, and loading
+    one takes milliseconds.  The cache is keyed by the program, the XLA flags, the
+    devices and the JAX version, so a stale entry is never used; it is safe to delete
+    the folder at any time.  Call it before the first computation (a program compiled
+    earlier in the process is not written).  The ``ridejax`` command calls it at
+    start-up unless ``--no-cache`` or ``RIDEJAX_CACHE=0``; the Python API leaves it to
+    the caller.
+
+    A folder that cannot be created or written is not an error: a warning says so and
+    the process compiles as usual.  A damaged entry is read as a miss (JAX warns and
+    compiles).
+
+    Returns:
+        The folder in use, or None when the cache could not be turned on.
+    """
+    import jax
+
+    folder = Path(path).expanduser() if path is not None else default_cache_dir()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as e:
+        warnings.warn(f"compilation cache {folder}: cannot write there ({e.strerror or e}); "
+                      "compiling without it", stacklevel=2)
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    from . import _aot
+
+    try:
+        (folder / "exported").mkdir(exist_ok=True)
+        _aot.set_folder(folder / "exported")
+    except OSError:
+        _aot.set_folder(None)
+    return folder
+
+
+@dataclass
+class CompileStats:
+    """What JAX spent on making programs, from its monitoring events (s, counts).
+
+    ``trace_s`` tracing to jaxprs, ``lower_s`` lowering to StableHLO, ``compile_s``
+    XLA compiles and persistent-cache loads (``cache_hits`` of the ``compiles``
+    requests were loaded, ``cache_misses`` compiled and written).
+    """
+
+    traces: int = 0
+    trace_s: float = 0.0
+    lowerings: int = 0
+    lower_s: float = 0.0
+    compiles: int = 0
+    compile_s: float = 0.0
+    cache_hits: int = 0
+    cache_misses: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def snapshot(self) -> "CompileStats":
+        with self._lock:
+            return CompileStats(self.traces, self.trace_s, self.lowerings, self.lower_s,
+                                self.compiles, self.compile_s, self.cache_hits,
+                                self.cache_misses)
+
+    def __sub__(self, other: "CompileStats") -> "CompileStats":
+        return CompileStats(*(getattr(self, k) - getattr(other, k) for k in (
+            "traces", "trace_s", "lowerings", "lower_s", "compiles", "compile_s",
+            "cache_hits", "cache_misses")))
+
+
+_STATS: CompileStats | None = None
+
+
+def compile_stats() -> CompileStats:
+    """The process's running :class:`CompileStats` (listening starts at the first call;
+    take a ``snapshot()`` before and subtract)."""
+    global _STATS
+    if _STATS is None:
+        from jax import monitoring
+
+        stats = CompileStats()
+        durations = {"/jax/core/compile/jaxpr_trace_duration": ("traces", "trace_s"),
+                     "/jax/core/compile/jaxpr_to_mlir_module_duration": ("lowerings", "lower_s"),
+                     "/jax/core/compile/backend_compile_duration": ("compiles", "compile_s")}
+        counts = {"/jax/compilation_cache/cache_hits": "cache_hits",
+                  "/jax/compilation_cache/cache_misses": "cache_misses"}
+
+        def on_duration(event, secs, **_):
+            if event in durations:
+                n, t = durations[event]
+                with stats._lock:
+                    setattr(stats, n, getattr(stats, n) + 1)
+                    setattr(stats, t, getattr(stats, t) + secs)
+
+        def on_event(event, **_):
+            if event in counts:
+                with stats._lock:
+                    setattr(stats, counts[event], getattr(stats, counts[event]) + 1)
+
+        monitoring.register_event_duration_secs_listener(on_duration)
+        monitoring.register_event_listener(on_event)
+        _STATS = stats
+    return _STATS

@@ -113,8 +113,14 @@ def test_ctrl_c_keeps_the_finished_chunks(grid):
     part = e.value.partial
     assert (part.chunks_done, part.chunks_total) == (1, 2) and not part.complete
     p = part["absorbed_power_w"].ravel()
-    assert np.isfinite(p[:CHUNK]).all() and np.isnan(p[CHUNK:]).all()
-    np.testing.assert_array_equal(p[:CHUNK], grid["absorbed_power_w"].ravel()[:CHUNK])
+    # The first chunk holds the longest runs (runs are made longest first): CHUNK of
+    # them are kept, equal to the whole grid's, and the rest are NaN.
+    done = np.isfinite(p)
+    assert done.sum() == CHUNK
+    np.testing.assert_array_equal(p[done], grid["absorbed_power_w"].ravel()[done])
+    steps = np.array([[steps_for(VEH, make_road(VEH, t), v * MPH) for v in SPEEDS]
+                      for t in TERRAINS]).ravel()
+    assert steps[done].min() >= steps[~done].max()
 
 
 def test_padded_terrain_is_the_same_ground():

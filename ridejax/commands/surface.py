@@ -48,9 +48,13 @@ def add_parser(sub):
     p.add_argument("--xtol", type=float, default=1e-3,
                    help="refinement tolerance, mph (default 0.001)")
     p.add_argument("--chunk-size", type=int, help="runs per compiled call (default: "
-                   "as many as fit --memory-mb)")
+                   "chosen from the runs' lengths so that runs of similar length share a "
+                   "chunk, within --memory-mb)")
     p.add_argument("--memory-mb", type=float, default=1024.0,
-                   help="bound on one chunk's working memory, MB (default 1024)")
+                   help="bound on one chunk's working memory, MB (default 1024): a run "
+                        "keeps no time history, so what a chunk holds is its runs' road "
+                        "tables (16 bytes per profile point) and their states; it binds "
+                        "only for very long or finely spaced profiles")
     p.add_argument("--dt", type=float, default=None,
                    help="step, s (default: chosen as for ride, 0.001 for ordinary vehicles)")
     p.add_argument("--json", action="store_true",
@@ -58,7 +62,9 @@ def add_parser(sub):
     p.add_argument("--out", help="also write that JSON to this file")
     p.add_argument("--plot", help="write the figure (.png or .pdf): limit speed vs RMS, "
                    "the power heat map with the limit contour, peak g vs speed")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no estimate or progress bar on stderr (they are shown only when "
+                        "stderr is a terminal)")
     return p
 
 
@@ -167,9 +173,14 @@ def _limit_table(surface, unit: str, what: str) -> str:
 def _batch_note(surface) -> str:
     g = surface.grid
     runs = len(g.names) * g.speeds_mph.size
+    c = surface.crossings
+    ratio = g.executed_steps / g.useful_steps if g.useful_steps else float("nan")
+    refine = (f", refinement {surface.refine_s:.1f} s ({c.refine_runs} runs)"
+              if c.refined else "")
     return (f"({runs} runs in one compiled kernel: {g.chunks_total} chunk(s) of "
-            f"{g.chunk_size}, {g.n_devices} device(s), {g.n_steps} steps of {g.dt * 1e3:g} ms; "
-            f"grid {g.wall_s:.1f} s, refinement {surface.refine_s:.1f} s)")
+            f"{g.chunk_size}, {g.n_devices} device(s), {g.useful_steps:,} steps of "
+            f"{g.dt * 1e3:g} ms needed, {ratio:.3f} x executed; grid {g.wall_s:.1f} s"
+            f"{refine})")
 
 
 def run(args) -> int:
@@ -195,7 +206,7 @@ def run(args) -> int:
     terrains = None if args.no_terrains else resolve_terrains(args.terrain or ["random"])
     common = dict(refine=not args.no_refine, xtol_mph=args.xtol, dt=dt,
                   chunk_size=args.chunk_size, memory_mb=args.memory_mb,
-                  progress=not args.no_progress)
+                  progress=not args.no_progress and sys.stderr.isatty())
 
     ter = obs = None
     try:

@@ -1,0 +1,137 @@
+"""Traced programs kept on disk, so that a warm process neither traces nor lowers them.
+
+JAX's persistent compilation cache (:func:`ridejax.xla_options.use_compilation_cache`)
+skips XLA's compile, but it is keyed by the lowered program, so every process still
+traces and lowers each kernel first: for the static solve and the RK4 step that is most
+of what a warm ``ridejax ride`` waits for.  :func:`kept` wraps an eager entry point so
+that, when the cache folder is set, its traced and lowered form is serialized with
+``jax.export`` beside the compilation cache and loaded by later processes; the loaded
+module is then compiled through the persistent cache (a load, not a compile).
+
+The key is everything the program depends on: the function, the source of every
+ridejax module (any edit makes new keys), the JAX version, the argument tree with its
+static values, and every array's shape and dtype.  Programs called
+eagerly go through here, sharded ones with their ``NamedSharding`` (under a trace, or
+with the cache off, the plain ``equinox.filter_jit`` runs).  Any failure to read or write an entry falls back to the
+plain path: the cache can only save time, never change or fail a run.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+import equinox as eqx
+import jax
+
+__all__ = ["kept", "set_folder"]
+
+_FOLDER: list[Path | None] = [None]
+_LOADED: dict[str, object] = {}
+
+
+def set_folder(path: Path | None) -> None:
+    """Where exported programs are kept (None: nowhere; the plain jit path)."""
+    _FOLDER[0] = None if path is None else Path(path)
+    _LOADED.clear()
+
+
+@functools.cache
+def _source_hash() -> str:
+    h = hashlib.sha256(jax.__version__.encode())
+    for p in sorted(Path(__file__).resolve().parent.rglob("*.py")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def _key(fun, static, treedef, leaves) -> str:
+    sig = (fun.__module__, fun.__qualname__, _source_hash(), str(treedef),
+           str(jax.tree.structure(static)), repr(jax.tree.leaves(static)),
+           tuple((tuple(x.shape), str(x.dtype), _sharding_key(x)) for x in leaves))
+    return hashlib.sha256(repr(sig).encode()).hexdigest()[:40]
+
+
+def _hashable(static):
+    leaves, tree = jax.tree.flatten(static)
+    try:
+        hash(tuple(leaves))
+        return tree, tuple(leaves)
+    except TypeError:
+        return tree, repr(leaves)
+
+
+def _named_sharding(x):
+    s = getattr(x, "sharding", None)
+    return s if isinstance(s, jax.sharding.NamedSharding) else None
+
+
+def _sharding_key(x) -> str:
+    s = _named_sharding(x)
+    return "" if s is None else f"{s.spec}@{s.mesh.devices.size}"
+
+
+def _load_or_export(fun, key: str, static, treedef, leaves):
+    from jax import export
+
+    path = _FOLDER[0] / f"{fun.__name__}-{key}.jaxexport"
+    try:
+        return export.deserialize(bytearray(path.read_bytes()))
+    except Exception:  # absent or damaged: export again
+        pass
+
+    def flat(*xs):
+        return fun(*eqx.combine(jax.tree.unflatten(treedef, list(xs)), static))
+
+    # Sharded arguments (a sweep's batch over the devices) keep their layout, so the
+    # exported program runs on as many devices as the jitted one would.
+    specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=_named_sharding(x))
+             for x in leaves]
+    exp = export.export(jax.jit(flat))(*specs)
+    tmp = None
+    try:
+        blob = exp.serialize()
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+        os.replace(tmp, path)
+    except Exception:  # an unwritable folder or an unserializable tree: not kept
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+    return exp
+
+
+def kept(fun):
+    """``equinox.filter_jit(fun)``, with its traced form kept on disk (see the module)."""
+    jitted = eqx.filter_jit(fun)
+
+    @functools.wraps(fun)
+    def call(*args):
+        if _FOLDER[0] is None:
+            return jitted(*args)
+        dyn, static = eqx.partition(args, eqx.is_array)
+        leaves, treedef = jax.tree.flatten(dyn)
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):
+            return jitted(*args)
+        # The dict key is cheap to build (hashable pieces); the file key (a digest of
+        # their text and the source) only on a first call.
+        fast = (fun, treedef, _hashable(static),
+                tuple((x.shape, x.dtype, _sharding_key(x)) for x in leaves))
+        run = _LOADED.get(fast)
+        if run is None:
+            key = _key(fun, static, treedef, leaves)
+            try:
+                run = jax.jit(_load_or_export(fun, key, static, treedef, leaves).call)
+            except Exception:  # e.g. a tree jax.export cannot describe: the plain path
+                run = lambda *xs: jitted(*eqx.combine(  # noqa: E731
+                    jax.tree.unflatten(treedef, list(xs)), static))
+            _LOADED[fast] = run
+        return run(*leaves)
+
+    return call

@@ -1,0 +1,147 @@
+"""What a user waits for: whole ``ridejax`` processes from the shell, cold and warm.
+
+The kernel figures of :mod:`ridejax.bench` say how fast the simulation is; a user waits
+for a whole process: Python and JAX start-up, tracing, compiling (or loading from the
+persistent cache, :func:`ridejax.xla_options.use_compilation_cache`), the runs and the
+output.  This module times whole processes, each a fresh ``python -m ridejax.cli``
+(what the ``ridejax`` console script runs), with its own cache folder:
+
+* **unit**: ``python -c "import jax; jax.numpy.zeros(1).block_until_ready()"``, the
+  start-up floor every figure is divided by (about 1 s on an idle 2-core box);
+* ``ridejax ride`` (Appendix I): cold (an empty cache), warm (the same cache again),
+  and with the cache off;
+* ``ridejax surface m151a1 --terrain terrains/random --speeds 2:1:31`` (10 x 30): empty
+  cache, warm, and the pre-0.2 path (every run padded to the longest, a static step
+  count: ``RIDEJAX_SWEEP_PADDED=1``, and no cache), with the executed / useful steps;
+* the same 10 courses at 100 speeds (2-31 mph), warm, against the 10 x 30.
+
+Each warm figure is the best of ``repeats`` processes; cold ones are single.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["process_figures", "format_process", "TARGETS"]
+
+TARGETS = {"ride_warm_units": 2.0, "surface_warm_units": 3.0, "surface_cold_units": 10.0,
+           "surface_vs_padded": 1 / 3, "surface_100_vs_30": 2.5, "executed_over_useful": 1.10}
+"""Issue 12's targets, in start-up units or as ratios."""
+
+
+def _terrains() -> str:
+    from .terrain import catalog_dir
+
+    return str(Path(catalog_dir()) / "random")
+
+
+def _timed(cmd: list[str], env: dict, *, capture: bool = False) -> tuple[float, str]:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, stdin=subprocess.DEVNULL, capture_output=True,
+                          text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: "
+                           f"{proc.stderr.strip()[-400:]}")
+    return wall, proc.stdout if capture else ""
+
+
+def _best(cmd, env, repeats: int) -> float:
+    return min(_timed(cmd, env)[0] for _ in range(max(1, repeats)))
+
+
+def process_figures(*, repeats: int = 2, full: bool = True, progress=None) -> dict:
+    """Time whole processes (see the module docstring); returns seconds and ratios.
+
+    Args:
+        repeats: processes per warm figure (the best is kept).
+        full: also the surfaces (about a minute or two more); else ``ride`` only.
+        progress: a callable taking one line, or None.
+    """
+    say = progress or (lambda msg: None)
+    py = sys.executable
+    cli = [py, "-m", "ridejax.cli"]
+    base = {k: v for k, v in os.environ.items() if not k.startswith("RIDEJAX_")}
+    out: dict = {}
+    with tempfile.TemporaryDirectory(prefix="ridejax-bench-cache-") as tmp:
+        def env(name: str, **extra) -> dict:
+            return {**base, "RIDEJAX_CACHE_DIR": str(Path(tmp) / name), **extra}
+
+        unit = _best([py, "-c", "import jax; jax.numpy.zeros(1).block_until_ready()"],
+                     base, repeats + 1)
+        out["unit_s"] = unit
+        say(f"start-up unit {unit:.2f} s")
+        out["ride_cold_s"] = _timed(cli + ["ride"], env("ride"))[0]
+        out["ride_warm_s"] = _best(cli + ["ride"], env("ride"), repeats)
+        out["ride_no_cache_s"] = _timed(cli + ["ride", "--no-cache"], env("ride"))[0]
+        say(f"ride: cold {out['ride_cold_s']:.2f} s, warm {out['ride_warm_s']:.2f} s, "
+            f"no cache {out['ride_no_cache_s']:.2f} s")
+        if full:
+            grid = ["surface", "m151a1", "--terrain", _terrains(), "--no-progress"]
+            w, text = _timed(cli + grid + ["--speeds", "2:1:31", "--json"], env("surface"),
+                             capture=True)
+            out["surface_cold_s"] = w
+            rep = json.loads(text)
+            out["executed_over_useful"] = rep["executed_steps"] / rep["useful_steps"]
+            out["surface_refine_runs"] = rep["refine_runs"]
+            out["surface_warm_s"] = _best(cli + grid + ["--speeds", "2:1:31"],
+                                          env("surface"), repeats)
+            out["surface_padded_s"] = _timed(
+                cli + grid + ["--speeds", "2:1:31", "--no-cache"],
+                env("padded", RIDEJAX_SWEEP_PADDED="1"))[0]
+            speeds100 = ",".join(f"{v:.4f}" for v in
+                                 [2 + 29 * k / 99 for k in range(100)])
+            _timed(cli + grid + ["--speeds", speeds100], env("surface"))  # its own compile
+            out["surface_100_warm_s"] = _best(cli + grid + ["--speeds", speeds100],
+                                              env("surface"), repeats)
+            say(f"surface 10 x 30: empty cache {out['surface_cold_s']:.2f} s, warm "
+                f"{out['surface_warm_s']:.2f} s, padded path {out['surface_padded_s']:.2f} s;"
+                f" 10 x 100 warm {out['surface_100_warm_s']:.2f} s")
+    u = out["unit_s"]
+    out["ratios"] = {"ride_warm_units": out["ride_warm_s"] / u,
+                     "ride_cold_units": out["ride_cold_s"] / u,
+                     "ride_cold_vs_no_cache": out["ride_cold_s"] / out["ride_no_cache_s"]}
+    if full:
+        out["ratios"].update({
+            "surface_warm_units": out["surface_warm_s"] / u,
+            "surface_cold_units": out["surface_cold_s"] / u,
+            "surface_vs_padded": out["surface_cold_s"] / out["surface_padded_s"],
+            "surface_100_vs_30": out["surface_100_warm_s"] / out["surface_warm_s"],
+            "executed_over_useful": out["executed_over_useful"]})
+    return out
+
+
+def format_process(p: dict) -> list[str]:
+    """Lines for the bench report."""
+    r = p["ratios"]
+
+    def mark(key, value):
+        t = TARGETS.get(key)
+        return "" if t is None else (f" (target <= {t:g}{'' if value <= t else ', NOT MET'})")
+
+    lines = [f"6. whole processes (python -m ridejax.cli, own cache folder; unit = python -c "
+             f"'import jax; jax.numpy.zeros(1)' = {p['unit_s']:.2f} s):",
+             f"   ride (Appendix I): warm {p['ride_warm_s']:.2f} s = "
+             f"{r['ride_warm_units']:.2f} units{mark('ride_warm_units', r['ride_warm_units'])}; "
+             f"cold {p['ride_cold_s']:.2f} s; cache off {p['ride_no_cache_s']:.2f} s"]
+    if "surface_warm_s" in p:
+        lines += [
+            f"   surface 10 x 30: warm {p['surface_warm_s']:.2f} s = "
+            f"{r['surface_warm_units']:.2f} units{mark('surface_warm_units', r['surface_warm_units'])}; "
+            f"empty cache {p['surface_cold_s']:.2f} s = {r['surface_cold_units']:.2f} units"
+            f"{mark('surface_cold_units', r['surface_cold_units'])}",
+            f"   surface 10 x 30, empty cache / padded path without cache "
+            f"({p['surface_padded_s']:.2f} s): {r['surface_vs_padded']:.2f}"
+            f"{mark('surface_vs_padded', r['surface_vs_padded'])}",
+            f"   surface 10 x 100 / 10 x 30, warm: {p['surface_100_warm_s']:.2f} s, "
+            f"{r['surface_100_vs_30']:.2f}{mark('surface_100_vs_30', r['surface_100_vs_30'])}",
+            f"   executed / useful steps, 10 x 30: {r['executed_over_useful']:.3f}"
+            f"{mark('executed_over_useful', r['executed_over_useful'])}; refinement "
+            f"{p['surface_refine_runs']} runs, no compile"]
+    return lines

@@ -1,0 +1,190 @@
+"""Compile once per process, keep compiled code between processes (issue 12).
+
+What a user waits for is compiling, not the 3 ms run: a second call with the same
+vehicle structure at another speed, or over another course with as many points, must
+compile nothing; a second process must load what the first compiled; and a speed sweep
+must execute close to the steps its runs need.  Counts come from JAX's own monitoring
+events (:func:`ridejax.xla_options.compile_stats`), not from timings (the speed targets
+are met in ``ridejax bench``).
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from helpers import REPO
+
+import ridejax
+from ridejax import sweep as sw
+from ridejax.integrate import make_road, steps_for
+from ridejax.roughness import random_profile
+from ridejax.units import MPH
+from ridejax.xla_options import compile_stats
+
+VEH = ridejax.load_vehicle("m151a1")
+BUMPS = ridejax.load_terrain("BUMPS3")
+
+
+def _compiles(fn):
+    """(result, programs traced or compiled while calling fn)."""
+    s0 = compile_stats().snapshot()
+    out = fn()
+    d = compile_stats().snapshot() - s0
+    return out, d.traces + d.compiles
+
+
+def test_second_ride_at_another_speed_compiles_nothing():
+    ridejax.ride(VEH, BUMPS, 10.0)
+    # 12 mph: a shorter run (another step count); 4.5 mph: more blocks than at 10 mph.
+    for v in (12.0, 4.5):
+        res, n = _compiles(lambda v=v: ridejax.ride(VEH, BUMPS, v))
+        assert n == 0, f"ride at {v} mph compiled {n} program(s)"
+        assert res.trajectory.driver_accel.shape[0] == steps_for(VEH, BUMPS, v * MPH)
+
+
+def test_second_ride_on_another_course_of_the_same_size_compiles_nothing():
+    a = random_profile(2.0, seed=3, n_points=150, spacing_ft=1.0)
+    b = random_profile(3.0, seed=4, n_points=150, spacing_ft=1.0)
+    ridejax.ride(VEH, a, 15.0)
+    res, n = _compiles(lambda: ridejax.ride(VEH, b, 11.0))
+    assert n == 0
+    assert np.isfinite(res.absorbed_power_w)
+
+
+def test_eager_simulate_and_simulate_metrics_compile_once():
+    road = make_road(VEH, BUMPS)
+    ridejax.simulate(VEH, road, 10 * MPH)
+    ridejax.simulate_metrics(VEH, road, 10 * MPH)
+    traj, n1 = _compiles(lambda: ridejax.simulate(VEH, road, 13.3 * MPH))
+    m, n2 = _compiles(lambda: ridejax.simulate_metrics(VEH, road, 7.7 * MPH))
+    assert (n1, n2) == (0, 0)
+    assert traj.ts.shape[0] == steps_for(VEH, road, 13.3 * MPH)
+    assert float(m["run_ok"]) == 1.0
+
+
+def test_eager_block_path_equals_the_traced_scan():
+    # The eager path (blocks of steps, runtime count) against simulate under jit (one
+    # scan, static count): the same RK4 steps, so equal to rounding (1e-12: a few
+    # thousand float64 steps through differently fused graphs, ~1e-15 observed).
+    import equinox as eqx
+
+    road = make_road(VEH, BUMPS)
+    speed = 9.87654 * MPH
+    eager = ridejax.simulate(VEH, road, speed)
+    traced = eqx.filter_jit(ridejax.simulate)(VEH, road, speed,
+                                             n_steps=steps_for(VEH, road, speed))
+    np.testing.assert_allclose(np.asarray(eager.q), np.asarray(traced.q), rtol=1e-12,
+                               atol=1e-12)
+    np.testing.assert_allclose(np.asarray(eager.driver_accel),
+                               np.asarray(traced.driver_accel), rtol=1e-9, atol=1e-9)
+    res = ridejax.ride(VEH, BUMPS, 9.87654)
+    ref = sw.ride_metrics(traced)
+    for k in ("absorbed_power_w", "peak_g", "peak_g_30hz", "rms_g"):
+        np.testing.assert_allclose(getattr(res, k), float(ref[k]), rtol=1e-11)
+
+
+def test_speed_sweep_executes_close_to_its_useful_steps():
+    # The 10 x 30 surface of the issue (ten 401-ft courses, 2..31 mph): runs grouped by
+    # length in chunks of one size, each chunk as long as its longest run.
+    roads = [make_road(VEH, ridejax.load_terrain(f"RAND{r}"))
+             for r in ("050", "075", "100", "150", "200", "250", "300", "350", "400", "500")]
+    speeds = np.arange(2.0, 32.0)
+    plan = sw.Plan(VEH, roads, min_speed_mph=2.0, speeds_mph=speeds, devices=None)
+    ti = np.repeat(np.arange(10), speeds.size)
+    v = np.tile(speeds, 10) * MPH
+    est = sw.estimate(plan, ti, v)
+    useful = sum(steps_for(VEH, roads[i], s) for i, s in zip(ti, v, strict=True))
+    assert est["useful_steps"] == useful
+    assert est["executed_steps"] <= 1.10 * useful
+    # Padding every run to the longest, as before, executed about 5x as much.
+    assert 300 * max(steps_for(VEH, r, 2.0 * MPH) for r in roads) > 4 * useful
+
+
+def test_refinement_reuses_the_grid_kernel():
+    # RAND500 reaches 6 W between 16 and 20 mph (README: 18.05 mph).
+    ter = [ridejax.load_terrain("RAND500")]
+    before = sw.trace_count()
+    surf = ridejax.speed_limit_surface(VEH, ter, [14.0, 16.0, 20.0, 22.0])
+    assert surf.crossings.status[0] == "reached" and surf.crossings.refine_runs > 0
+    # At most the grid's own kernel was traced (none if this shape ran before); the
+    # refinement's runs went through it.
+    assert sw.trace_count() - before <= 1
+    # The refined speed is a root: the run there is at the limit (to the refinement's
+    # 1e-3 mph in speed times dP/dv ~ 0.4 W/mph, plus the mean's sample-count steps).
+    v = float(surf.crossings.speed_mph[0])
+    at = ridejax.simulate_metrics(VEH, make_road(VEH, ter[0]), v * MPH)
+    assert abs(float(at["absorbed_power_w"]) - 6.0) < 2e-3
+
+
+def test_memory_bound_sizes_a_streaming_chunk_with_long_tables():
+    # A 1e6-point table is 16 MB per run (both tables): 100 MB holds six runs; the
+    # catalog's tables are far below any sensible bound, so it does not bind there.
+    small = sw.chunk_size_for(VEH, 20000, 1, 100.0, streaming=True, road_points=2 * 10**6)
+    big = sw.chunk_size_for(VEH, 20000, 1, 10000.0, streaming=True, road_points=2 * 10**6)
+    assert small == 3 and big > 100 * small // 2
+
+
+def _cli(args, cache, *extra_env):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RIDEJAX_")}
+    env.pop("PYTEST_CURRENT_TEST", None)
+    env.update({"RIDEJAX_CACHE_DIR": str(cache), **dict(extra_env)})
+    return subprocess.run([sys.executable, "-m", "ridejax.cli", *args], env=env,
+                          cwd=REPO, capture_output=True, text=True, timeout=600)
+
+
+def _timings(stderr: str) -> dict:
+    line = next(x for x in stderr.splitlines() if x.startswith("timings:"))
+    progs, hits = line.split("program(s)")[0].split(":")[-1], line.split("program(s), ")[1]
+    return {"programs": int(progs.strip()), "hits": int(hits.split()[0])}
+
+
+@pytest.fixture(scope="module")
+def two_processes(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("cache")
+    first = _cli(["ride", "--json", "--timings"], cache)
+    second = _cli(["ride", "--json", "--timings"], cache)
+    return cache, first, second
+
+
+def test_a_second_process_loads_what_the_first_compiled(two_processes):
+    cache, first, second = two_processes
+    assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
+    t1, t2 = _timings(first.stderr), _timings(second.stderr)
+    assert t1["hits"] == 0 and t1["programs"] > 0
+    assert t2["hits"] == t2["programs"] == t1["programs"]
+    a, b = json.loads(first.stdout), json.loads(second.stdout)
+    for k in ("peak_g", "rms_g", "absorbed_power_w", "absorbed_power_psd_w"):
+        assert a[k] == b[k]
+    assert any(cache.iterdir())
+
+
+def test_no_cache_flag_and_variable_keep_the_folder_empty(tmp_path):
+    for args, env in ((["ride", "--no-cache"], ()), (["ride"], (("RIDEJAX_CACHE", "0"),))):
+        cache = tmp_path / f"c{len(env)}"
+        r = _cli(args, cache, *env)
+        assert r.returncode == 0, r.stderr
+        assert not cache.exists() or not any(cache.iterdir())
+
+
+def test_a_damaged_cache_warns_and_compiles(two_processes, tmp_path):
+    cache, first, _ = two_processes
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for f in cache.iterdir():
+        if f.is_file():
+            (bad / f.name).write_bytes(b"not an executable" + f.read_bytes()[:50])
+    r = _cli(["ride", "--json"], bad)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["peak_g"] == json.loads(first.stdout)["peak_g"]
+
+
+def test_an_unwritable_cache_warns_and_compiles(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    r = _cli(["ride", "--json"], blocker / "cache")
+    assert r.returncode == 0, r.stderr
+    assert "compilation cache" in r.stderr and "compiling without it" in r.stderr
+    assert json.loads(r.stdout)["method"] == "rk4"
