@@ -58,6 +58,7 @@ from .speed_limit import obstacle_surface as obstacle_surface
 from .speed_limit import speed_limit_surface as speed_limit_surface
 from . import streaming as streaming
 from .streaming import simulate_metrics as simulate_metrics
+from .xla_options import use_compilation_cache as use_compilation_cache
 from .xla_options import use_cpu_devices as use_cpu_devices
 from .xla_options import use_fast_cpu_loops as use_fast_cpu_loops
 
