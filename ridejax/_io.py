@@ -42,6 +42,7 @@ __all__ = [
     "atomic_savefig",
     "load_npz",
     "refuse_overwrite",
+    "check_outputs",
 ]
 
 
@@ -177,11 +178,40 @@ def load_npz(path: str | os.PathLike, *, what: str = "NumPy archive (.npz)") -> 
         raise InputError(f"a {what} ({type(e).__name__}: {e})", file=str(p)) from None
 
 
-def refuse_overwrite(output: str | os.PathLike, *inputs: str | os.PathLike | None) -> None:
+def _same_file(a: Path, b: Path) -> bool:
+    """True if ``a`` and ``b`` name one file: by inode where both exist, else by real path."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    try:
+        return os.path.realpath(a) == os.path.realpath(b)
+    except OSError:
+        return False
+
+
+def _check_name(path: Path, field: str) -> None:
+    """Refuse a name the file system cannot hold (ENAMETOOLONG) before anything runs."""
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        limit = os.pathconf(folder if folder.is_dir() else ".", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    n = len(os.fsencode(path.name))
+    if n > limit:
+        raise InputError(f"a file name of at most {limit} bytes (this one has {n})",
+                         file=str(path), field=field)
+
+
+def refuse_overwrite(output: str | os.PathLike, *inputs: str | os.PathLike | None,
+                     field: str = "output") -> None:
     """Raise :class:`InputError` if ``output`` is the same file as one of ``inputs``.
 
     Inputs are only opened for reading; an output path that names an input (say
-    ``--out vehicle.veh``) is refused before anything is written.
+    ``--out vehicle.veh``), directly, through a symbolic link or as a hard link, is
+    refused before anything is written.  Inputs that are no file (a built-in name) are
+    skipped.
     """
     out = Path(output)
     for inp in inputs:
@@ -189,9 +219,79 @@ def refuse_overwrite(output: str | os.PathLike, *inputs: str | os.PathLike | Non
             continue
         p = Path(inp)
         try:
-            same = out.exists() and p.exists() and os.path.samefile(out, p)
+            if not p.is_file():
+                continue
         except OSError:
-            same = False
-        if same or (not out.exists() and out.resolve() == p.resolve()):
-            raise InputError("an output file that is not one of the run's inputs",
-                             file=str(out), field="output", value=str(inp))
+            continue
+        if _same_file(out, p):
+            which = "" if str(out) == str(p) else f" (it is the input {p}, after links)"
+            raise InputError(f"an output file that is not one of the command's inputs{which}",
+                             file=str(out), field=field)
+
+
+def _stdin_file() -> Path | None:
+    """The regular file standard input reads (``< file``), or None."""
+    import stat
+    import sys
+
+    try:
+        st = os.fstat(sys.stdin.fileno())
+    except (OSError, ValueError, AttributeError):
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return None
+    return Path(f"/proc/self/fd/{sys.stdin.fileno()}") if os.path.exists("/proc/self/fd") \
+        else None
+
+
+def check_outputs(outputs, inputs=(), *, force: bool = False, append=(),
+                  stdin: bool = False) -> None:
+    """The one output rule of every command, applied before the command does any work.
+
+    Args:
+        outputs: ``{option: path}`` (``None`` paths skipped), e.g. ``{"--out": "run.npz"}``.
+        inputs: every file the command reads (vehicle, terrain, record, spec files;
+            built-in names that are no file are skipped).
+        force: the user's ``--force``: an existing output may be replaced.
+        append: the options whose file is appended to (analyze's PRINT file), never
+            replaced, so they need no ``--force``.
+        stdin: the command reads standard input (a dialogue): a file redirected into it
+            (``< answers.txt``) is an input too.
+
+    Raises:
+        InputError: naming the option and the file, when an output is (after links) one
+            of the inputs, two outputs are the same file, a name is too long for the file
+            system, the folder is missing, the output is a folder or read-only, or it
+            exists and neither ``force`` nor ``append`` allows replacing it.
+    """
+    inputs = [p for p in inputs if p is not None]
+    if stdin:
+        fd = _stdin_file()
+        if fd is not None:
+            inputs.append(fd)
+    seen: list[tuple[str, Path]] = []
+    for field, path in outputs.items():
+        if path is None:
+            continue
+        out = Path(path)
+        _check_name(out, field)
+        refuse_overwrite(out, *inputs, field=field)
+        for other_field, other in seen:
+            if _same_file(out, other):
+                raise InputError(f"a different file from {other_field}'s", file=str(out),
+                                 field=field)
+        seen.append((field, out))
+        folder = out.parent if str(out.parent) else Path(".")
+        if not folder.is_dir():
+            raise InputError("an existing folder for the output file", file=str(out),
+                             field=field, value=str(folder))
+        if out.is_dir():
+            raise InputError("an output file, not a folder", file=str(out), field=field)
+        if out.exists() or out.is_symlink():
+            if out.exists() and (not os.access(out, os.W_OK)
+                                 or not out.stat().st_mode & 0o222):
+                raise InputError("a writable output file (it is read-only)", file=str(out),
+                                 field=field)
+            if not force and field not in append:
+                raise InputError("a file that does not exist yet (--force replaces it)",
+                                 file=str(out), field=field)

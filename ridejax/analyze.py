@@ -478,12 +478,24 @@ class PrintReport:
     Each signal section opens with its identification and the limited statistics
     (n, min, max, mean); the RMS is added when statistics, PSD or absorbed power ran,
     as in 1978.  The whole file is rewritten atomically after every addition, so it is
-    complete up to the last option even if the session ends abruptly.
+    complete up to the last option even if the session ends abruptly.  An existing PRINT
+    file is appended to, as the 1978 program's PRINT file was: what it held is kept,
+    and this session follows it.
     """
 
     def __init__(self, rec: RunRecord, path: str | Path):
         self.rec = rec
         self.path = Path(path)
+        self._before = ""
+        if self.path.is_file():
+            try:
+                old = self.path.read_text(encoding="utf-8", errors="replace")
+            except OSError as e:
+                raise InputError(f"a readable PRINT file to append to ({e.strerror})",
+                                 file=str(self.path), field="--print") from None
+            self._before = old if not old or old.endswith("\n") else old + "\n"
+            if self._before:
+                self._before += "\n"
         stamp = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
         self.lines = [f"RIDEJAX ANALYZE (BANALYZE) PRINT FILE  {stamp}", "",
                       *rec.identification()]
@@ -500,7 +512,7 @@ class PrintReport:
         self.write()
 
     def write(self) -> Path:
-        return atomic_write_text(self.path, "\n".join(self.lines) + "\n")
+        return atomic_write_text(self.path, self._before + "\n".join(self.lines) + "\n")
 
 
 def stats_lines(sig: Signal) -> list[str]:
@@ -607,18 +619,24 @@ def _fail(reason: str):
     raise _Reject(reason)
 
 
-def _ask_file(a: _Asker, what: str, default: str) -> str:
+def _ask_file(a: _Asker, what: str, default: str, check=None) -> str:
     def parse(s):
         p = s.strip() or default
         folder = Path(p).parent
         if not folder.is_dir():
             raise _Reject(f"no folder {folder}")
+        if check is not None:
+            try:
+                check(p)
+            except InputError as e:
+                raise _Reject(str(e)) from None
         return p
     return a.ask(f"{what} [{default}] ? ", parse)
 
 
 def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str],
-             output_fn: Callable[[str], None], *, fmax: float = 25.0) -> None:
+             output_fn: Callable[[str], None], *, fmax: float = 25.0,
+             check_output: Callable[[str], None] | None = None) -> None:
     """The interactive BANALYZE session: signal, then options, until STOP.
 
     Args:
@@ -626,6 +644,8 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
         report: the PRINT report the session writes.
         input_fn, output_fn: as for :func:`ridejax.bcret.run_dialogue`.
         fmax: highest frequency of PSD tables and plots, Hz.
+        check_output: called with every plot or CSV file name answered; an
+            :class:`InputError` it raises (the file is an input, or exists) asks again.
 
     Raises:
         DialogueEnded: the input ended (the PRINT file is complete up to then).
@@ -663,12 +683,12 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                     output_fn(f"  PSD table written to {report.path} (df = {df:.4g} Hz, "
                               f"0 to {fmax:g} Hz)")
                 else:
-                    path = _ask_file(a, "PLOT FILE", f"psd_{slug}.png")
+                    path = _ask_file(a, "PLOT FILE", f"psd_{slug}.png", check_output)
                     plotting.plot_signal_psd(f, s, df=df, label=sig.label, units=sig.units,
                                              title=rec.title(), path=path, fmax=fmax)
                     output_fn(f"  PSD plot written to {path} (df = {df:.4g} Hz)")
             elif opt == 3:
-                path = _ask_file(a, "PLOT FILE", f"time_{slug}.png")
+                path = _ask_file(a, "PLOT FILE", f"time_{slug}.png", check_output)
                 plotting.plot_signal(rec.t, sig.values, label=sig.label, units=sig.units,
                                      title=rec.title(), path=path)
                 output_fn(f"  time plot written to {path}")
@@ -682,7 +702,7 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                         output_fn(ln)
                 else:
                     edges, counts = histogram(sig, bins)
-                    path = _ask_file(a, "PLOT FILE", f"hist_{slug}.png")
+                    path = _ask_file(a, "PLOT FILE", f"hist_{slug}.png", check_output)
                     plotting.plot_signal_histogram(edges, counts, label=sig.label,
                                                    units=sig.units, title=rec.title(),
                                                    path=path)
@@ -697,7 +717,7 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                     output_fn(ln)
                 report.add(lines)
             elif opt == 6:
-                path = _ask_file(a, "CSV FILE", f"{slug}.csv")
+                path = _ask_file(a, "CSV FILE", f"{slug}.csv", check_output)
                 write_csv(rec, sig, path)
                 output_fn(f"  {sig.heading} written to {path}")
         sig = _ask_signal(a, rec)

@@ -672,7 +672,7 @@ def test_atomic_writers_refuse_read_only_and_missing_folders(tmp_path):
     assert p.read_text() == "keep"
     with pytest.raises(InputError, match="output folder"):
         _io.atomic_write_text(tmp_path / "no" / "such.txt", "x")
-    with pytest.raises(InputError, match="not one of the run's inputs"):
+    with pytest.raises(InputError, match="not one of the command's inputs"):
         _io.refuse_overwrite(p, tmp_path / "other", p)
     _io.refuse_overwrite(tmp_path / "new.npz", p)
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from ._shared import add_force, guard
+
 HELP = "post-process a run record (BANALYZE): signals by name, statistics, PSD, histogram, plots"
 
 
@@ -34,8 +36,10 @@ def add_parser(sub):
                    help="absorbed power, W (vertical accelerations in ft/s^2 only)")
     p.add_argument("--csv", metavar="CSV", help="write the signal against time as CSV")
     p.add_argument("--print", dest="print_file", default="PRINT.txt", metavar="FILE",
-                   help="the PRINT report file (default PRINT.txt)")
+                   help="the PRINT report file (default PRINT.txt); an existing one is "
+                   "appended to, as the 1978 program did, never replaced")
     p.add_argument("--list", action="store_true", help="list the record items (Table 1)")
+    add_force(p, "plot and CSV files")
     return p
 
 
@@ -61,6 +65,11 @@ def run(args) -> int:
     from ..errors import InputError
     from .create import _input_echoing
 
+    menu = args.signal is None and args.other is None and not args.list
+    outputs = {} if args.list else {
+        "--print": args.print_file, "--csv": args.csv, "--plot": args.plot,
+        "--psd-plot": args.psd_plot, "--hist-plot": args.hist_plot}
+    guard(args, outputs, [args.record], append=("--print",), stdin=menu)
     rec = RunRecord.load(args.record)
     if args.list:
         for line in rec.identification():
@@ -73,7 +82,9 @@ def run(args) -> int:
         report = PrintReport(rec, args.print_file)
         report.write()
         try:
-            run_menu(rec, report, _input_echoing, print, fmax=args.fmax)
+            run_menu(rec, report, _input_echoing, print, fmax=args.fmax,
+                     check_output=lambda f: guard(args, {"file": f},
+                                                  [args.record, args.print_file]))
         except DialogueEnded as e:
             print()
             print(f"ridejax analyze: input ended at {e.question!r}; PRINT file {report.path} "

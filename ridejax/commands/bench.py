@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+from ._shared import add_force, guard
+
 HELP = "benchmarks on this machine: single-run latency, batched throughput, gradient " \
        "cost, and solve_ivp / NumPy RK4 / CasADi baselines"
 
@@ -34,6 +36,7 @@ def add_parser(sub):
     p.add_argument("--no-defaults-pass", action="store_true",
                    help="skip the comparison pass with XLA's default flags")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_force(p, "the --out file")
     return p
 
 
@@ -41,6 +44,7 @@ def run(args) -> int:
     from .. import bench
     from ..cards import atomic_write_text
 
+    guard(args, {"--out": args.out})
     name = "tiny" if args.tiny else "quick" if args.quick else "full"
     sizes = {"full": bench.FULL, "quick": bench.QUICK, "tiny": bench.TINY}[name]
     mach = bench.machine()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ._shared import add_force, guard, vehicle_file
+
 HELP = "data check: 3.8 s at 5 mph on level ground; pitch and heave plot, verdict in words"
 
 
@@ -18,6 +20,7 @@ def add_parser(sub):
                    help="plot file (default: <vehicle name>_check.png in this folder)")
     p.add_argument("--no-plot", action="store_true", help="write no plot")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    add_force(p, "the plot file")
     return p
 
 
@@ -26,12 +29,12 @@ def run(args) -> int:
     from ..datacheck import data_check
     from ..run import load_vehicle
 
+    plot = None if args.no_plot else Path(args.plot or f"{Path(str(args.vehicle)).stem}_check.png")
+    guard(args, {"--plot": plot}, [vehicle_file(args.vehicle)])
     vehicle = load_vehicle(args.vehicle)
     res = data_check(vehicle)
     verdict = res.verdict()
-    plot = None
-    if not args.no_plot:
-        plot = Path(args.plot or f"{Path(str(args.vehicle)).stem}_check.png")
+    if plot is not None:
         plotting.plot_data_check(res.t, res.pitch_rad, res.z_ft, title=vehicle.name,
                                  verdict=verdict, path=plot)
     if args.json:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ._shared import guard
+
 HELP = "enter a vehicle (BCRET): a dialogue in engineering units, or --from SPEC.toml"
 
 
@@ -19,7 +21,7 @@ def add_parser(sub):
     p.add_argument("--from", dest="spec", metavar="SPEC.toml",
                    help="read the data from a TOML spec (units in the keys) instead of asking; "
                    "see ridejax/data/m151a1.toml")
-    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.add_argument("--force", action="store_true", help="replace an existing file (never an input)")
     p.add_argument("--full-precision", action="store_true",
                    help="write every digit the 10-column fields hold, instead of rounding "
                    "what was converted (in to ft, ...) to the digits BCRET printed")
@@ -37,14 +39,10 @@ def _input_echoing(prompt: str) -> str:
 def run(args) -> int:
     from ..bcret import DialogueEnded, classic_round, read_spec, run_dialogue
     from ..cards import write_vehicle
-    from ..errors import InputError
 
     out = Path(args.out)
     # Refuse before asking anything, so no one types a vehicle in for nothing.
-    if out.exists() and not args.force:
-        raise InputError("a file that does not exist yet (--force overwrites it)", file=str(out))
-    if not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise InputError("an existing folder for the output", file=str(out))
+    guard(args, {"out": out}, [args.spec], stdin=not args.spec)
     if args.spec:
         vehicle = read_spec(args.spec)
     else:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ._shared import guard, vehicle_file
+
 HELP = ("zero-pitch leveling: shift the spring curves so the vehicle sits level with the "
         "travel asked")
 
@@ -18,7 +20,7 @@ def add_parser(sub):
                    "one per wheel, front to rear (asked for when omitted)")
     p.add_argument("-o", "--out", default="VEHLEV.veh",
                    help="leveled vehicle file (default VEHLEV.veh, the report's name)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.add_argument("--force", action="store_true", help="replace an existing file (never the input vehicle)")
     return p
 
 
@@ -45,8 +47,7 @@ def run(args) -> int:
     from .create import _input_echoing
 
     out = Path(args.out)
-    if out.exists() and not args.force:
-        raise InputError("a file that does not exist yet (--force overwrites it)", file=str(out))
+    guard(args, {"--out": out}, [vehicle_file(args.vehicle)], stdin=args.travel is None)
     vehicle = load_vehicle(args.vehicle)
     before = static_state(vehicle)
     n = vehicle.n_wheels

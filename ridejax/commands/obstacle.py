@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+from ._shared import add_force, guard, vehicle_file
+
 HELP = "BWHEELS: the driver's peak g over a semicircular obstacle at increasing speeds"
 
 DESCRIPTION = """\
@@ -44,6 +46,7 @@ def add_parser(sub):
     p.add_argument("--dt", type=float, default=None,
                    help="step, s (default: chosen as for ride, 0.001 for ordinary vehicles)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    add_force(p, "the --out record file")
     return p
 
 
@@ -71,12 +74,13 @@ def run(args) -> int:
     from ..speed_limit import REACHED, bwheels, obstacle_terrain, refine_crossings
     from ..sweep import Plan
 
-    vehicle = load_vehicle(args.vehicle)
     v0, dv, v1 = _speeds(args)
+    path = (args.out or "obstacle.npz") if v1 == 0.0 else None
+    guard(args, {"--out": path}, [vehicle_file(args.vehicle)])
+    vehicle = load_vehicle(args.vehicle)
     if v1 == 0.0:
         terrain = obstacle_terrain(args.height)
         result = ride(vehicle, terrain, v0, dt=args.dt)  # dt None: ride() chooses
-        path = args.out or "obstacle.npz"
         save_record(result, path)
         if args.json:
             out = result.summary()

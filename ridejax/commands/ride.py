@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from ._shared import add_force, guard, terrain_files, vehicle_file
+
 HELP = "simulate one run and print the BVRIDE block (peak, RMS, absorbed power)"
 
 
@@ -20,12 +22,15 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.add_argument("--reference", action="store_true",
                    help="use the exact variable-step reference path (CasADi CVODES)")
+    add_force(p, "the --out file")
     return p
 
 
 def run(args) -> int:
     from ..run import load_terrain, load_vehicle, ride, save_record
 
+    guard(args, {"--out": args.out},
+          [vehicle_file(args.vehicle), *terrain_files(args.terrain)])
     vehicle = load_vehicle(args.vehicle)
     terrain = load_terrain(args.terrain)
     dt = args.dt  # None: ride() picks the step (1 ms unless the vehicle needs less)

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import glob
 import json
 import sys
-from pathlib import Path
+
+from ._shared import add_force, guard, terrain_files, vehicle_file
 
 HELP = "ride-limiting speeds: absorbed power on a speed x terrain grid (6 W), peak g " \
        "over obstacles (2.5 g)"
@@ -59,6 +59,7 @@ def add_parser(sub):
     p.add_argument("--plot", help="write the figure (.png or .pdf): limit speed vs RMS, "
                    "the power heat map with the limit contour, peak g vs speed")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_force(p, "the --out and --plot files")
     return p
 
 
@@ -70,22 +71,18 @@ def resolve_terrains(specs) -> list:
     """
     from ..cards import read_terrain
     from ..errors import InputError
-    from ..terrain import catalog_dir, load_terrain
+    from ..terrain import load_terrain
 
     out = []
     for spec in specs:
         s = str(spec)
-        p = Path(s)
+        files = terrain_files(s)
         if any(c in s for c in "*?["):
-            files = sorted(f for f in glob.glob(s) if f.lower().endswith(".ter"))
             if not files:
                 raise InputError("a glob matching terrain files (.ter)", field="--terrain",
                                  value=s)
             out += [read_terrain(f) for f in files]
-        elif p.is_dir() or (not p.exists() and (catalog_dir() / s).is_dir()):
-            folder = p if p.is_dir() else catalog_dir() / s
-            files = sorted(f for f in folder.iterdir()
-                           if f.is_file() and f.suffix.lower() == ".ter")
+        elif _is_folder(s):
             if not files:
                 raise InputError("a folder holding terrain files (.ter)", field="--terrain",
                                  value=s)
@@ -93,6 +90,15 @@ def resolve_terrains(specs) -> list:
         else:
             out.append(load_terrain(s))
     return out
+
+
+def _is_folder(s: str) -> bool:
+    from pathlib import Path
+
+    from ..terrain import catalog_dir
+
+    p = Path(s)
+    return p.is_dir() or (not p.exists() and (catalog_dir() / s).is_dir())
 
 
 def _heights(text):
@@ -184,6 +190,9 @@ def run(args) -> int:
     from ..sweep import SweepInterrupted, parse_speeds
 
     t0 = time.perf_counter()
+    specs = [] if args.no_terrains else (args.terrain or ["random"])
+    guard(args, {"--out": args.out, "--plot": args.plot},
+          [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))])
     vehicle = load_vehicle(args.vehicle)
     dt = args.dt
     speeds = parse_speeds(args.speeds, "--speeds")

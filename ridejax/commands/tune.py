@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from ._shared import add_force, guard, terrain_files, vehicle_file
+
 HELP = ("tune spring and/or damper curves for minimum mean absorbed power over terrains "
         "and speeds; write the tuned classic vehicle file")
 
@@ -28,6 +30,7 @@ def add_parser(sub):
     p.add_argument("--out", required=True, help="the tuned vehicle file to write")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_force(p, "the --out vehicle file")
     return p
 
 
@@ -51,6 +54,8 @@ def run(args) -> int:
     from ..run import load_terrain, load_vehicle
     from ..tune import tune
 
+    guard(args, {"--out": args.out},
+          [vehicle_file(args.vehicle), *(f for t in args.terrain for f in terrain_files(t))])
     vehicle = load_vehicle(args.vehicle)
     terrains = [load_terrain(t) for t in args.terrain]
     speeds = _speeds(args.speeds)
