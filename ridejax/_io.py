@@ -171,7 +171,10 @@ def load_npz(path: str | os.PathLike, *, what: str = "NumPy archive (.npz)") -> 
         raise InputError(f"an existing {what}", file=str(p)) from None
     except IsADirectoryError:
         raise InputError(f"a {what}, not a folder", file=str(p)) from None
-    except (ValueError, OSError, EOFError, KeyError) as e:
+    except OSError as e:
+        raise InputError(f"a readable {what} ({e.strerror or type(e).__name__})",
+                         file=str(p)) from None
+    except (ValueError, EOFError, KeyError) as e:
         # ValueError also covers "Object arrays cannot be loaded when allow_pickle=False".
         raise InputError(f"a {what} ({type(e).__name__}: {e})", file=str(p)) from None
     except Exception as e:  # zipfile.BadZipFile and friends from a damaged archive

@@ -52,10 +52,18 @@ __all__ = [
 class _Deck:
     """The lines of a card file with a cursor; errors carry the file and card number."""
 
-    def __init__(self, text: str, file: str):
+    def __init__(self, text: str, file: str, *, where: bool = False):
         self.lines = text.splitlines()
         self.file = file
         self.pos = 0
+        # Where each field was read, ``{field: (card, columns)}`` (vehicle files only):
+        # lets a later physical check name the card (:func:`field_location`).
+        self.where: dict[str, tuple[int, tuple[int, int] | None]] | None = (
+            {} if where else None)
+
+    def saw(self, field: str, card: int, cols: tuple[int, int] | None) -> None:
+        if self.where is not None:
+            self.where.setdefault(field, (card, cols))
 
     def next(self, what: str, field: str | None = None) -> tuple[int, str]:
         if self.pos >= len(self.lines):
@@ -76,6 +84,7 @@ _INTEGER = re.compile(r"[+-]?\d+\Z")
 
 
 def _parse_float(text: str, deck: _Deck, card: int, cols: tuple[int, int], field: str) -> float:
+    deck.saw(field, card, cols)
     t = text.strip()
     if not t:
         raise deck.error("a number (field is blank)", card=card, columns=cols, field=field)
@@ -92,6 +101,7 @@ def _parse_float(text: str, deck: _Deck, card: int, cols: tuple[int, int], field
 
 
 def _parse_int(text: str, deck: _Deck, card: int, cols: tuple[int, int], field: str) -> int:
+    deck.saw(field, card, cols)
     t = text.strip()
     if not t:
         raise deck.error("an integer (field is blank)", card=card, columns=cols, field=field)
@@ -463,7 +473,10 @@ def parse_vehicle(text: str, *, file: str = "<vehicle>") -> Vehicle:
     Raises:
         InputError: naming the file, card (line) number, columns and field.
     """
-    deck = _Deck(text, file)
+    deck = _Deck(text, file, where=True)
+    _WHERE[file] = deck.where
+    while len(_WHERE) > 64:  # the last files read are enough for their error messages
+        _WHERE.pop(next(iter(_WHERE)))
     for k, ln in enumerate(deck.lines):
         if "\t" in ln:
             c = ln.index("\t") + 1
@@ -648,6 +661,7 @@ def parse_vehicle(text: str, *, file: str = "<vehicle>") -> Vehicle:
             label = f"wheel {i + 1} {_LABEL[kind]}"
             parts = []
             first_card = deck.pos + 1
+            deck.saw(label, first_card, None)
             for part, app in (("slope", 8), ("intercept", 9), ("end", 10)):
                 parts.append(_read_list(
                     deck, c, 10, 6, label, names=[f"{label} {part}({j + 1})" for j in range(c)],
@@ -727,6 +741,34 @@ def parse_vehicle(text: str, *, file: str = "<vehicle>") -> Vehicle:
         )
     except InputError as err:
         raise err.located(file=deck.file) from None
+
+
+_WHERE: dict[str, dict] = {}
+
+
+def field_location(file: str | os.PathLike | None, field: str | None
+                   ) -> tuple[int | None, tuple[int, int] | None]:
+    """``(card, columns)`` of a field of a vehicle file read in this process, or Nones.
+
+    For the physical checks (:mod:`ridejax.validate`), which see the vehicle, not its
+    file: ``"WS"``, ``"MW(2)"``, ``"wheel 1 tire spring"`` (its first card) ... are found
+    where the reader took them; a field of a terrain file, ``"ATAB(k)"``, ``"NTER"``,
+    ``"DISINC"``, by the Appendix III layout (six elevations to a card after card 1).
+    """
+    if file is None or field is None:
+        return None, None
+    m = re.fullmatch(r"ATAB\((\d+)\)", field)
+    if m:
+        k = int(m.group(1)) - 1
+        return 2 + k // 6, (10 * (k % 6) + 1, 10 * (k % 6) + 10)
+    if field in ("NTER", "DISINC") and str(file).lower().endswith(".ter"):
+        return 1, ((1, 5) if field == "NTER" else (6, 15))
+    where = _WHERE.get(str(file)) or {}
+    if field in where:
+        return where[field]
+    # "wheel 1 spring curve", "wheel 2 damper (static)": the longest field it starts with.
+    best = max((k for k in where if field.startswith(k + " ")), key=len, default=None)
+    return where[best] if best is not None else (None, None)
 
 
 def read_vehicle(path: str | os.PathLike) -> Vehicle:

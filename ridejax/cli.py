@@ -65,6 +65,20 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (``ridejax ... --json | head -c1``): stop quietly, as cat
+        # does; 141 = 128 + SIGPIPE, what a shell reports for cat there.
+        _quiet_stdout()
+        return 141
+    except OSError as e:
+        # The system refused a path (too long, a folder where a file was expected, no
+        # permission): bad input, named, not a bug.
+        if args.debug or e.filename is None:
+            raise
+        err = InputError(f"a usable path ({e.strerror or type(e).__name__})",
+                         file=os.fsdecode(e.filename))
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
     except Exception as e:
         # A bug, not bad input: one line for users; the traceback with --debug, and
         # always under pytest or RIDEJAX_DEBUG=1 so that tests see the real failure.
@@ -74,6 +88,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: internal error: {type(e).__name__}: {text} "
               "(run with --debug for details)", file=sys.stderr)
         return 1
+
+
+def _quiet_stdout() -> None:
+    """Point standard output at /dev/null, so the exit's flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def _one_line_warnings(prog: str):
@@ -96,7 +119,13 @@ def entry() -> None:
     from .xla_options import _configure_command_line
 
     _configure_command_line()  # before any computation: XLA reads its flags once
-    sys.exit(main())
+    status = main()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _quiet_stdout()
+        status = 141
+    sys.exit(status)
 
 
 if __name__ == "__main__":

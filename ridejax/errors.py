@@ -57,7 +57,7 @@ class InputError(RidejaxError, ValueError):
     def _message(self) -> str:
         where = []
         if self.file is not None:
-            where.append(self.file)
+            where.append(_cut(self.file, MAX_QUOTED))
         if self.card is not None:
             where.append(f"card {self.card}")
         if self.columns is not None:
@@ -65,21 +65,35 @@ class InputError(RidejaxError, ValueError):
         head = ", ".join(where)
         what = f"field {self.field}" if self.field else ""
         if self.value is not None:
-            what = f"{what} = {self.value!r}" if what else f"value {self.value!r}"
+            text = _cut(repr(self.value), MAX_QUOTED)
+            what = f"{what} = {text}" if what else f"value {text}"
         parts = [p for p in (head, what) if p]
         prefix = ": ".join(parts)
         return f"{prefix}: expected {self.expected}" if prefix else f"expected {self.expected}"
 
-    def located(self, *, file: str | None = None, card: int | None = None) -> InputError:
-        """A copy of this error with the file (and card) filled in where missing."""
+    def located(self, *, file: str | None = None, card: int | None = None,
+                columns: tuple[int, int] | None = None) -> InputError:
+        """A copy of this error with the file (card, columns) filled in where missing."""
         return InputError(
             self.expected,
             file=self.file if self.file is not None else file,
             card=self.card if self.card is not None else card,
-            columns=self.columns,
+            columns=self.columns if self.columns is not None else columns,
             field=self.field,
             value=self.value,
         )
+
+
+MAX_QUOTED = 120
+"""Longest file name or value an error message quotes whole (characters); a longer one
+(a 100 kB line, a 300-character path) is cut in the middle, saying how long it was."""
+
+
+def _cut(text: str, limit: int) -> str:
+    if len(text) <= limit:
+        return text
+    keep = (limit - 30) // 2
+    return f"{text[:keep]}...[{len(text)} characters]...{text[-keep:]}"
 
 
 class SimulationError(RidejaxError, RuntimeError):

@@ -105,6 +105,11 @@ MAX_EXTENT_FT = 100.0
 """Positions on the vehicle (wheels, driver, sprocket, hitch) and the wheel diameter
 beyond 100 ft from the CG are refused: no ground vehicle is that large."""
 
+MAX_POINT_RATE = 1e10
+"""Largest hitch or sprocket spring rate (lb/ft) or hitch damping (lb-s/ft) accepted:
+8e8 lb/in, far past any real one.  Above it the fastest mode is so fast that its
+eigenvector is rounding noise and would blame an innocent mass: the rate is named."""
+
 MAX_TERRAIN_FT = 1.0e6
 """A terrain longer than this (ft, 190 miles) is refused: a DISINC or NTER slip."""
 
@@ -409,6 +414,10 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
     for name, val in scalars:
         if not math.isfinite(_f(val)):
             raise err("a finite number", name, _f(val))
+    for name, val in scalars:
+        if name in ("SRHT", "DRHT", "SPRK") and abs(_f(val)) > MAX_POINT_RATE:
+            raise err(f"a rate within {MAX_POINT_RATE:g} lb/ft or lb-s/ft (no hitch or "
+                      "sprocket is that stiff: a unit slip?)", name, _f(val))
     lengths = {"L", "XC", "YC", "LK", "LWB", "SPROC", "CGHT", "SPRCL"}
     for name, val in scalars + [("DIAM", v.tire_diameter)]:
         if name.split("(")[0] in lengths | {"DIAM"} and abs(_f(val)) > MAX_EXTENT_FT:

@@ -192,7 +192,8 @@ def readme_commands() -> list[list[str]]:
         for line in block.splitlines():
             line = line.split("#")[0].strip()
             if line.startswith("ridejax "):
-                out.append(shlex.split(line.split("<")[0])[1:])
+                line = re.sub(r"\s\[[^\]]*\]", "", line.split("<")[0])  # [--json]: optional
+                out.append(shlex.split(line)[1:])
     return out
 
 
@@ -217,8 +218,10 @@ def test_readme_examples_never_replace_an_earlier_output():
             written[f] = " ".join(argv)
 
 
+@pytest.mark.slow
 def test_readme_bcret_and_banalyze_blocks_run_top_to_bottom(tmp_path):
-    """The create/check/level and ride/analyze blocks, as a user types them."""
+    """The create/check/level and ride/analyze blocks, as a user types them (~3 min: eleven
+    fresh processes, plots)."""
     text = (REPO / "README.md").read_text()
     blocks = [b for b in re.findall(r"```bash\n(.*?)```", text, re.S)
               if "ridejax create" in b or "ridejax analyze" in b]

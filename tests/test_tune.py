@@ -312,7 +312,7 @@ def test_cli_tune_writes_a_vehicle(tmp_path, capsys):
     back = read_vehicle(out)
     assert float(back.wheels[0].damper.curve.y[2]) == written["wheel 1 damper force[3]"]
     assert main(["tune", "m151a1", "--terrain", str(tmp_path / "rough.ter"), "--speeds",
-                 "fast", "--out", str(out)]) == 2
+                 "fast", "--out", str(out), "--force"]) == 2
 
 
 @pytest.mark.slow

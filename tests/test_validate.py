@@ -718,7 +718,7 @@ def test_inputs_are_never_written(tmp_path, capsys):
     read_terrain(ter)
     # an output named after an input is refused, and the input survives
     assert cli.main(["ride", str(veh), str(ter), "--out", str(veh)]) == 2
-    assert "read-only" in capsys.readouterr().err
+    assert "not one of the command's inputs" in capsys.readouterr().err
     with pytest.raises(InputError):
         write_vehicle(read_vehicle(veh), veh)
     after = {p: (_sha(p), p.stat().st_mtime_ns) for p in (veh, ter)}

@@ -67,3 +67,64 @@ def guard(args, outputs: dict, inputs=(), *, append=(), stdin: bool = False) -> 
 
     check_outputs(outputs, list(inputs), force=bool(getattr(args, "force", False)),
                   append=append, stdin=stdin)
+
+
+def located(e, file) -> Exception:
+    """``e`` (an InputError) with ``file``, and the card where the field has one, filled in."""
+    from ..cards import field_location
+
+    if file is None or (e.file is not None and e.file != str(file)):
+        return e
+    card, cols = (e.card, e.columns) if e.card is not None else field_location(file, e.field)
+    return e.located(file=str(file), card=card, columns=cols)
+
+
+def load_vehicle(spec):
+    """The vehicle of a command line, checked physically, every error naming its file.
+
+    The checks (:func:`ridejax.validate.validate_vehicle`) run here, at the boundary where
+    the file is read, so that an error names the file and card whichever check raises it;
+    their warnings are left to the run, which checks again (in a few ms) and says them once.
+    """
+    import warnings
+
+    from .. import validate
+    from ..errors import InputError
+    from ..run import load_vehicle as _load
+
+    file = vehicle_file(spec)
+    vehicle = _load(spec)
+    label = None if file is None else str(file)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            validate.validate_vehicle(vehicle, file=label)
+    except InputError as e:
+        raise located(e, label) from None
+    return vehicle
+
+
+def check_terrain(terrain, file, vehicle=None) -> None:
+    """:func:`ridejax.validate.validate_terrain` (with the vehicle), naming ``file``."""
+    import warnings
+
+    from .. import validate
+    from ..errors import InputError
+
+    label = None if file is None else str(file)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            validate.validate_terrain(terrain, vehicle=vehicle, file=label)
+    except InputError as e:
+        raise located(e, label) from None
+
+
+def load_terrain(spec, vehicle=None):
+    """The terrain of a command line, checked (with the vehicle), errors naming its file."""
+    from ..run import load_terrain as _load
+
+    files = terrain_files(spec)
+    terrain = _load(spec)
+    check_terrain(terrain, files[0] if len(files) == 1 else None, vehicle)
+    return terrain

@@ -19,6 +19,7 @@ def run(args) -> int:
 
     rows = catalog()
     if args.json:
+        rows = [{k: str(v) if k == "path" else v for k, v in r.items()} for r in rows]
         print(json.dumps({"terrains": rows, "vehicles": builtin_vehicles()}, indent=2))
         return 0
     print("TERRAIN CATALOG")

@@ -27,7 +27,7 @@ def add_parser(sub):
 def run(args) -> int:
     from .. import plotting
     from ..datacheck import data_check
-    from ..run import load_vehicle
+    from ._shared import load_vehicle
 
     plot = None if args.no_plot else Path(args.plot or f"{Path(str(args.vehicle)).stem}_check.png")
     guard(args, {"--plot": plot}, [vehicle_file(args.vehicle)])

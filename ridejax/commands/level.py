@@ -42,7 +42,7 @@ def run(args) -> int:
     from ..cards import write_vehicle
     from ..errors import InputError
     from ..leveling import level_vehicle, static_state
-    from ..run import load_vehicle
+    from ._shared import load_vehicle
     from ..units import INCH
     from .create import _input_echoing
 

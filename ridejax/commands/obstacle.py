@@ -70,7 +70,8 @@ def _speeds(args):
 def run(args) -> int:
     import numpy as np
 
-    from ..run import load_vehicle, ride, save_record
+    from ..run import ride, save_record
+    from ._shared import load_vehicle
     from ..speed_limit import REACHED, bwheels, obstacle_terrain, refine_crossings
     from ..sweep import Plan
 

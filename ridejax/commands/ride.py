@@ -27,12 +27,13 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..run import load_terrain, load_vehicle, ride, save_record
+    from ..run import ride, save_record
+    from ._shared import load_terrain, load_vehicle
 
     guard(args, {"--out": args.out},
           [vehicle_file(args.vehicle), *terrain_files(args.terrain)])
     vehicle = load_vehicle(args.vehicle)
-    terrain = load_terrain(args.terrain)
+    terrain = load_terrain(args.terrain, vehicle)
     dt = args.dt  # None: ride() picks the step (1 ms unless the vehicle needs less)
     result = ride(vehicle, terrain, args.speed, dt=dt, reference=args.reference)
     if args.out:

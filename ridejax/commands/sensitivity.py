@@ -42,11 +42,11 @@ def _keyed(rows) -> dict:
 
 def run(args) -> int:
     from ..objectives import DEFAULT_PEAK_TEMPERATURE_G
-    from ..run import load_terrain, load_vehicle
+    from ._shared import load_terrain, load_vehicle
     from ..tune import sensitivities
 
     vehicle = load_vehicle(args.vehicle)
-    terrain = load_terrain(args.terrain)
+    terrain = load_terrain(args.terrain, vehicle)
     temp = DEFAULT_PEAK_TEMPERATURE_G if args.temperature is None else args.temperature
     if not temp > 0:
         from ..errors import InputError

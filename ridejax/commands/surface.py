@@ -63,15 +63,18 @@ def add_parser(sub):
     return p
 
 
-def resolve_terrains(specs) -> list:
+def resolve_terrains(specs, vehicle=None) -> list:
     """Terrains from names, files, folders (every .ter in it) or globs, in order.
 
     A catalog subfolder name (``random``) stands for that folder of the shipped set.
+    Each is checked (with ``vehicle`` if given), errors naming its file.
     Raises InputError naming the argument that matched nothing.
     """
-    from ..cards import read_terrain
     from ..errors import InputError
-    from ..terrain import load_terrain
+    from ._shared import load_terrain
+
+    def read_terrain(f):
+        return load_terrain(f, vehicle)
 
     out = []
     for spec in specs:
@@ -88,7 +91,7 @@ def resolve_terrains(specs) -> list:
                                  value=s)
             out += [read_terrain(f) for f in files]
         else:
-            out.append(load_terrain(s))
+            out.append(load_terrain(s, vehicle))
     return out
 
 
@@ -185,7 +188,7 @@ def run(args) -> int:
 
     from ..cards import atomic_write_text
     from ..errors import InputError
-    from ..run import load_vehicle
+    from ._shared import load_vehicle
     from ..speed_limit import bad_runs, obstacle_surface, speed_limit_surface
     from ..sweep import SweepInterrupted, parse_speeds
 
@@ -201,7 +204,7 @@ def run(args) -> int:
                if args.obstacle_speeds else speeds)
     if args.no_terrains and heights is None:
         raise InputError("--obstacle-heights with --no-terrains", field="--no-terrains")
-    terrains = None if args.no_terrains else resolve_terrains(args.terrain or ["random"])
+    terrains = None if args.no_terrains else resolve_terrains(args.terrain or ["random"], vehicle)
     common = dict(refine=not args.no_refine, xtol_mph=args.xtol, dt=dt,
                   chunk_size=args.chunk_size, memory_mb=args.memory_mb,
                   progress=not args.no_progress)

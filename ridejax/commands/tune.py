@@ -51,13 +51,13 @@ def run(args) -> int:
     from ..cards import read_vehicle, write_vehicle
     from ..design import DesignSpace
     from ..errors import InputError
-    from ..run import load_terrain, load_vehicle
+    from ._shared import load_terrain, load_vehicle
     from ..tune import tune
 
     guard(args, {"--out": args.out},
           [vehicle_file(args.vehicle), *(f for t in args.terrain for f in terrain_files(t))])
     vehicle = load_vehicle(args.vehicle)
-    terrains = [load_terrain(t) for t in args.terrain]
+    terrains = [load_terrain(t, vehicle) for t in args.terrain]
     speeds = _speeds(args.speeds)
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
     if not vary or not set(vary) <= {"damper", "spring"}:
