@@ -96,7 +96,9 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, newline: str | None
         # its mode bits too: os.access says yes to root whatever they are).
         raise InputError("a writable output file (it is read-only)", file=str(path),
                          field="output")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    _clean_stale_temporaries(path, folder)
+    fd, tmp = tempfile.mkstemp(prefix=f"{_temp_prefix(path)}{os.getpid()}.", suffix=".tmp",
+                               dir=folder)
     try:
         if mode == "wb":
             fh = os.fdopen(fd, "wb")
@@ -112,6 +114,54 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, newline: str | None
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+STALE_TEMP_S = 600.0
+"""A temporary file of an older ridejax (no process id in its name) is taken for stale
+after this many seconds untouched."""
+
+
+def _temp_prefix(path: Path) -> str:
+    # Cut long names, so that the temporary file's own name stays within NAME_MAX.
+    return f".{path.name[:120]}."
+
+
+def _clean_stale_temporaries(path: Path, folder: Path) -> None:
+    """Remove the temporary files of earlier writes of ``path`` that were killed.
+
+    A write that is killed (SIGKILL, a power cut) cannot remove its temporary file
+    (``.NAME.PID.XXXXXXXX.tmp``); the next write of the same output removes every one whose
+    process is gone (and, from older versions without the id, any untouched for
+    :data:`STALE_TEMP_S`).  A live writer's file is left alone.
+    """
+    import time
+
+    prefix = _temp_prefix(path)
+    try:
+        names = [n for n in os.listdir(folder) if n.startswith(prefix) and n.endswith(".tmp")]
+    except OSError:
+        return
+    for n in names:
+        middle = n[len(prefix):-len(".tmp")]
+        pid_text = middle.split(".")[0] if "." in middle else ""
+        f = folder / n
+        try:
+            if pid_text.isdigit():
+                pid = int(pid_text)
+                if pid == os.getpid():
+                    continue
+                try:
+                    os.kill(pid, 0)
+                    continue  # a live writer
+                except ProcessLookupError:
+                    pass
+                except PermissionError:
+                    continue  # alive, another user's
+            elif time.time() - f.stat().st_mtime < STALE_TEMP_S:
+                continue
+            f.unlink()
+        except OSError:
+            pass
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:

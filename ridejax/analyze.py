@@ -75,6 +75,67 @@ _REQUIRED = ("record", "t", "item_names", "item_units", "vehicle_name", "terrain
              "tandem_pitch_rad", "tandem_front", "tandem_arm_ft", "tandem_pivot_x_ft")
 
 
+def _check_record(data: dict, file: str) -> None:
+    """Refuse a damaged record file: shapes, names, units, sample rate, non-finite samples."""
+
+    def bad(expected, field, value=None):
+        return InputError(expected, file=file, field=field, value=value)
+
+    def numeric(key, ndim=None):
+        a = np.asarray(data[key])
+        if not (np.issubdtype(a.dtype, np.number) and not np.issubdtype(a.dtype, np.complexfloating)):
+            raise bad(f"real numbers (found {a.dtype})", key)
+        if ndim is not None and a.ndim != ndim:
+            raise bad(f"an array of {ndim} dimension(s)", key, a.shape)
+        if not np.all(np.isfinite(a)):
+            idx = np.argwhere(~np.isfinite(a))[0]
+            where = ", ".join(str(int(i)) for i in idx)
+            raise bad(f"finite numbers (a non-finite value at index [{where}])", key,
+                      a[tuple(idx)].item())
+        return a
+
+    wx = numeric("wheel_x_ft", 1)
+    nw = wx.size
+    rec = numeric("record", 2)
+    n_items = 6 + 4 * nw
+    if rec.shape[1] != n_items or rec.shape[0] < 2:
+        raise bad(f"a record of shape (n >= 2, {n_items}) for {nw} wheels", "record", rec.shape)
+    n = rec.shape[0]
+    t = numeric("t", 1)
+    if t.size != n:
+        raise bad(f"{n} sample times, one per record row", "t", t.shape)
+    if not np.all(np.diff(t) > 0):
+        raise bad("increasing sample times", "t")
+    rate = numeric("sample_rate_hz", 0)
+    if not float(rate) > 0:
+        raise bad("a sample rate > 0 (Hz)", "sample_rate_hz", float(rate))
+    if not np.allclose(np.diff(t), 1.0 / float(rate), rtol=1e-6, atol=0.0):
+        raise bad(f"sample times {1.0 / float(rate):g} s apart (sample_rate_hz = "
+                  f"{float(rate):g})", "t")
+    for key in ("item_names", "item_units"):
+        a = np.asarray(data[key])
+        if a.dtype.kind not in "US" or a.shape != (n_items,):
+            raise bad(f"{n_items} texts, one per record item", key, f"{a.dtype} {a.shape}")
+    for key in ("vehicle_name", "terrain_label"):
+        a = np.asarray(data[key])
+        if a.dtype.kind not in "US" or a.ndim != 0:
+            raise bad("one text", key, f"{a.dtype} {a.shape}")
+    numeric("speed_mph", 0)
+    numeric("driver_x_ft", 0)
+    numeric("driver_y_ft", 0)
+    front = np.asarray(data["tandem_front"])
+    nt = front.size
+    if front.dtype.kind not in "iu" or front.ndim != 1 or np.any(front < 0) or np.any(
+            front > nw - 2):
+        raise bad(f"tandem front-wheel indices from 0 to {nw - 2}", "tandem_front")
+    for key in ("tandem_arm_ft", "tandem_pivot_x_ft"):
+        if numeric(key, 1).size != nt:
+            raise bad(f"{nt} values, one per tandem", key)
+    for key in ("tandem_pitch_rad", "tandem_pitch_rate_radps", "tandem_pitch_accel_radps2"):
+        if key in data and numeric(key, 2).shape != (n, nt):
+            raise bad(f"an array of shape ({n}, {nt})", key, np.asarray(data[key]).shape)
+
+
 @dataclasses.dataclass(frozen=True)
 class RunRecord:
     """A run's record file (:func:`ridejax.run.save_record`), ready to analyze.
@@ -97,11 +158,7 @@ class RunRecord:
         if missing:
             raise InputError(f"a ridejax record file (keys {', '.join(missing)} missing)",
                              file=str(path))
-        rec = np.asarray(data["record"])
-        n_wheels = int(np.asarray(data["wheel_x_ft"]).size)
-        if rec.ndim != 2 or rec.shape[1] != 6 + 4 * n_wheels or rec.shape[0] < 2:
-            raise InputError(f"a record of shape (n >= 2, {6 + 4 * n_wheels})",
-                             file=str(path), field="record", value=rec.shape)
+        _check_record(data, str(path))
         return cls(str(path), data)
 
     @property
@@ -377,6 +434,11 @@ def parse_other(text: str) -> list[tuple[int, float]]:
     return terms
 
 
+MAX_SIGNAL = 1e100
+"""Largest |value| of an OTHER signal: its squares (RMS, PSD, absorbed power) must stay
+finite for any record length."""
+
+
 def other_signal(rec: RunRecord, terms: Sequence[tuple[int, float]], label: str,
                  units: str) -> Signal:
     """OTHER: ``sum(scale * item)`` over up to three ``(item, scale)`` terms.
@@ -399,10 +461,13 @@ def other_signal(rec: RunRecord, terms: Sequence[tuple[int, float]], label: str,
     with np.errstate(over="ignore", invalid="ignore"):
         for k, s in terms:
             values = values + s * rec.item(k)
+    how = " + ".join(f"{s:g} x item {k}" for k, s in terms).replace("+ -", "- ")
     if not np.all(np.isfinite(values)):  # e.g. 1e308*item1 overflows
         raise InputError("scale factors that keep the signal finite", field="OTHER",
-                         value=[s for _, s in terms])
-    how = " + ".join(f"{s:g} x item {k}" for k, s in terms).replace("+ -", "- ")
+                         value=how)
+    if np.max(np.abs(values)) > MAX_SIGNAL:  # 1e200*item1: its square overflows
+        raise InputError(f"a signal within +-{MAX_SIGNAL:g} (its squares, RMS, PSD and "
+                         "absorbed power must stay finite)", field="OTHER", value=how)
     accel = all("acceleration" in rec.item_name(k)[0].lower() for k, _ in terms)
     vertical = accel and any("vertical" in rec.item_name(k)[0].lower() for k, _ in terms)
     return Signal(values, label.strip().upper(), units.strip() or "-", how,

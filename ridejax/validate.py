@@ -116,6 +116,11 @@ MAX_TERRAIN_FT = 1.0e6
 MAX_ROAD_POINTS = 50_000_000
 """A bridged profile of more points than this (400 MB) is refused (spacing vs DIAM)."""
 
+MAX_BRIDGE_PAIRS = 200_000_000
+"""Tire bridging compares each point of the bridged profile with every profile point under
+the wheel: more pairs than this (a DISINC of 1e-7 ft puts 3e7 points under a 32-in wheel;
+minutes, then gigabytes) is refused, naming DISINC."""
+
 MAX_DROP_FT = 10.0
 """A terrain that falls more than this (ft) within a wheel radius is refused: a cliff."""
 
@@ -798,6 +803,13 @@ def validate_terrain(terrain: Terrain, *, vehicle: Vehicle | None = None,
                     f"a wheel diameter the bridging can follow on this profile: at DISINC = "
                     f"{dx:g} ft the bridged profile would have {points:.3g} points (limit "
                     f"{MAX_ROAD_POINTS:.3g})", file=file, field="DIAM", value=d * 12.0)
+            under = math.ceil(d / dx) + 1
+            if under * points > MAX_BRIDGE_PAIRS:
+                raise InputError(
+                    f"a spacing the tire bridging can follow: at DISINC = {dx:g} ft, "
+                    f"{under:.3g} profile points lie under the {d * 12:g}-in wheel, "
+                    f"{under * points:.3g} comparisons (limit {MAX_BRIDGE_PAIRS:.3g})",
+                    file=file, field="DISINC", value=dx)
         window = 0.5 * d if d > 0 else 1.0
         k, rise = _max_rise(z, dx, window)
         if rise > window:

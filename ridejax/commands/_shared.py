@@ -128,3 +128,91 @@ def load_terrain(spec, vehicle=None):
     terrain = _load(spec)
     check_terrain(terrain, files[0] if len(files) == 1 else None, vehicle)
     return terrain
+
+
+# -- numeric options and sizes, checked before anything is allocated -------------------
+
+MIN_RUN_STEPS = 10
+"""A run shorter than this many steps is refused: its metrics would mean nothing (a speed
+of 1e6 mph crosses the course in less than one step)."""
+
+MAX_RUN_STEPS = 10_000_000
+"""A run longer than this many steps (10 000 s at 1 ms, about 2 GB of per-step arrays for
+a jeep when signals are kept) is refused, naming the option and the speed."""
+
+MAX_SPEEDS = 10_000
+"""At most this many speeds in a speed list (``--speeds 1:1e-9:2`` would be 1e9)."""
+
+
+def number(value, option: str, what: str, *, low: float = 0.0, low_ok: bool = False,
+           high: float = float("inf"), integer: bool = False):
+    """``value`` checked finite and in range (``> low``, or ``>= low`` with ``low_ok``;
+    ``<= high``), else an InputError naming the option, the value and what was expected."""
+    import math
+
+    from ..errors import InputError
+
+    if value is None:
+        return None
+    above = f">= {low:g}" if low_ok else f"> {low:g}"
+    rng = above + ("" if math.isinf(high) else f" and <= {high:g}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: a number {rng}", field=option, value=value) from None
+    if not (math.isfinite(v) and (v >= low if low_ok else v > low) and v <= high):
+        raise InputError(f"{what}: a finite number {rng}", field=option, value=value)
+    if integer and v != int(v):
+        raise InputError(f"{what}: a whole number {rng}", field=option, value=value)
+    return int(v) if integer else v
+
+
+def speeds(text: str, option: str = "--speeds"):
+    """:func:`ridejax.sweep.parse_speeds` after counting: at most :data:`MAX_SPEEDS`."""
+    import math
+
+    from ..errors import InputError
+    from ..sweep import parse_speeds
+
+    s = str(text).strip()
+    if ":" in s:
+        try:
+            a, d, b = (float(p) for p in s.split(":"))
+        except ValueError:
+            a = d = b = None
+        if a is not None and all(math.isfinite(x) for x in (a, d, b)) and d > 0 and b >= a:
+            n = math.floor((b - a) / d + 1e-9) + 1
+            if n > MAX_SPEEDS:
+                raise InputError(f"at most {MAX_SPEEDS} speeds (START:STEP:STOP gives {n:.3g})",
+                                 field=option, value=s)
+    elif s.count(",") >= MAX_SPEEDS:
+        raise InputError(f"at most {MAX_SPEEDS} speeds", field=option, value=s)
+    return parse_speeds(s, option)
+
+
+def run_steps(vehicle, terrain, speed_mph: float, dt, option: str, *,
+              where: str = "") -> int:
+    """Steps of one run, refused outside [:data:`MIN_RUN_STEPS`, :data:`MAX_RUN_STEPS`].
+
+    ``dt`` None: the default 1 ms (the step the run picks is never larger, so the count is
+    a lower bound for the long-run check and exact for ordinary vehicles).
+    """
+    import math
+
+    from ..errors import InputError
+    from ..integrate import DEFAULT_DT, run_length
+    from ..units import MPH
+
+    step = DEFAULT_DT if dt is None else float(dt)
+    t = float(run_length(vehicle, terrain, float(speed_mph) * MPH))
+    n = math.floor(t / step + 1e-9) + 1 if math.isfinite(t) else math.inf
+    on = f" over {where}" if where else ""
+    if n < MIN_RUN_STEPS:
+        raise InputError(f"a speed at which the run{on} lasts at least {MIN_RUN_STEPS} steps "
+                         f"of {step:g} s: at {speed_mph:g} mph it lasts {t:.3g} s "
+                         f"({n} step{'s' if n != 1 else ''})", field=option, value=speed_mph)
+    if n > MAX_RUN_STEPS:
+        raise InputError(f"a speed at which the run{on} fits: at {speed_mph:g} mph it needs "
+                         f"{n:.3g} steps of {step:g} s ({t:.3g} s simulated); the limit is "
+                         f"{MAX_RUN_STEPS:.3g} steps", field=option, value=speed_mph)
+    return n

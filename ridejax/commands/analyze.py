@@ -63,7 +63,12 @@ def run(args) -> int:
     )
     from ..bcret import DialogueEnded
     from ..errors import InputError
+    from ._shared import number
     from .create import _input_echoing
+
+    number(args.fmax, "--fmax", "a highest frequency (Hz)")
+    number(args.bins, "--bins", "a number of histogram bins", low=1, low_ok=True,
+           high=100_000, integer=True)
 
     menu = args.signal is None and args.other is None and not args.list
     outputs = {} if args.list else {

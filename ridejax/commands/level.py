@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -32,6 +33,8 @@ def _parse_travel(text: str, n: int):
         vals = [float(s) for s in parts]
     except ValueError:
         raise InputError("numbers in inches, e.g. 5,4", field="--travel", value=text) from None
+    if not all(math.isfinite(v) and v > 0 for v in vals):
+        raise InputError("finite travels > 0 (inches)", field="--travel", value=text)
     if len(vals) not in (1, n):
         raise InputError(f"1 or {n} travels (inches)", field="--travel", value=text)
     return vals

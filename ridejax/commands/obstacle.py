@@ -71,14 +71,27 @@ def run(args) -> int:
     import numpy as np
 
     from ..run import ride, save_record
-    from ._shared import load_vehicle
     from ..speed_limit import REACHED, bwheels, obstacle_terrain, refine_crossings
     from ..sweep import Plan
 
+    from ._shared import load_vehicle, number, run_steps
+
     v0, dv, v1 = _speeds(args)
+    number(args.height, "--height", "an obstacle height (inches)", high=120.0)
+    number(args.limit_g, "--limit-g", "a peak limit (g)")
+    number(args.dt, "--dt", "a step (s)")
+    number(v0, "--initial" if args.initial is not None else "--speeds", "a speed (mph)")
+    if v1 != 0.0:
+        number(dv, "--delta" if args.delta is not None else "--speeds",
+               "a speed increment (mph)")
+        number(v1, "--final" if args.final is not None else "--speeds", "a speed (mph)",
+               low=v0, low_ok=True)
     path = (args.out or "obstacle.npz") if v1 == 0.0 else None
     guard(args, {"--out": path}, [vehicle_file(args.vehicle)])
     vehicle = load_vehicle(args.vehicle)
+    top = v0 if v1 == 0.0 else min(v1, v0 + 9 * dv)  # BWHEELS runs at most ten speeds
+    for v in (v0, top):
+        run_steps(vehicle, obstacle_terrain(args.height), v, args.dt, "--speeds")
     if v1 == 0.0:
         terrain = obstacle_terrain(args.height)
         result = ride(vehicle, terrain, v0, dt=args.dt)  # dt None: ride() chooses

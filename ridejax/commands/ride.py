@@ -28,12 +28,15 @@ def add_parser(sub):
 
 def run(args) -> int:
     from ..run import ride, save_record
-    from ._shared import load_terrain, load_vehicle
+    from ._shared import load_terrain, load_vehicle, number, run_steps
 
     guard(args, {"--out": args.out},
           [vehicle_file(args.vehicle), *terrain_files(args.terrain)])
+    speed = number(args.speed, "--speed", "a speed (mph)")
+    number(args.dt, "--dt", "a step (s)")
     vehicle = load_vehicle(args.vehicle)
     terrain = load_terrain(args.terrain, vehicle)
+    run_steps(vehicle, terrain, speed, args.dt, "--speed")
     dt = args.dt  # None: ride() picks the step (1 ms unless the vehicle needs less)
     result = ride(vehicle, terrain, args.speed, dt=dt, reference=args.reference)
     if args.out:

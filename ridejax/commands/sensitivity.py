@@ -42,16 +42,15 @@ def _keyed(rows) -> dict:
 
 def run(args) -> int:
     from ..objectives import DEFAULT_PEAK_TEMPERATURE_G
-    from ._shared import load_terrain, load_vehicle
+    from ._shared import load_terrain, load_vehicle, number, run_steps
     from ..tune import sensitivities
 
+    number(args.speed, "--speed", "a speed (mph)")
+    temp = DEFAULT_PEAK_TEMPERATURE_G if args.temperature is None else args.temperature
+    number(temp, "--temperature", "a temperature of the smooth peak (g)")
     vehicle = load_vehicle(args.vehicle)
     terrain = load_terrain(args.terrain, vehicle)
-    temp = DEFAULT_PEAK_TEMPERATURE_G if args.temperature is None else args.temperature
-    if not temp > 0:
-        from ..errors import InputError
-
-        raise InputError("a positive temperature (g)", field="--temperature", value=temp)
+    run_steps(vehicle, terrain, args.speed, None, "--speed")
     rep = sensitivities(vehicle, terrain, args.speed, temperature_g=temp)
     if args.json:
         print(json.dumps({

@@ -112,8 +112,9 @@ def _heights(text):
     except ValueError:
         raise InputError("heights in inches, comma-separated", field="--obstacle-heights",
                          value=text) from None
-    if not h or any(not (x > 0) for x in h):
-        raise InputError("positive heights (inches)", field="--obstacle-heights", value=text)
+    if not h or any(not (0 < x <= 120) for x in h):
+        raise InputError("finite heights > 0 and <= 120 (inches)", field="--obstacle-heights",
+                         value=text)
     return h
 
 
@@ -190,9 +191,19 @@ def run(args) -> int:
     from ..errors import InputError
     from ._shared import load_vehicle
     from ..speed_limit import bad_runs, obstacle_surface, speed_limit_surface
-    from ..sweep import SweepInterrupted, parse_speeds
+    from ..sweep import SweepInterrupted
+
+    from ._shared import number, run_steps
+    from ._shared import speeds as parse_speeds
 
     t0 = time.perf_counter()
+    number(args.power_limit, "--power-limit", "an absorbed-power limit (W)")
+    number(args.limit_g, "--limit-g", "an obstacle peak limit (g)")
+    number(args.xtol, "--xtol", "a refinement tolerance (mph)", high=10.0)
+    number(args.memory_mb, "--memory-mb", "a memory bound (MB)")
+    number(args.chunk_size, "--chunk-size", "runs per compiled call", low=1, low_ok=True,
+           integer=True)
+    number(args.dt, "--dt", "a step (s)")
     specs = [] if args.no_terrains else (args.terrain or ["random"])
     guard(args, {"--out": args.out, "--plot": args.plot},
           [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))])
@@ -205,6 +216,16 @@ def run(args) -> int:
     if args.no_terrains and heights is None:
         raise InputError("--obstacle-heights with --no-terrains", field="--no-terrains")
     terrains = None if args.no_terrains else resolve_terrains(args.terrain or ["random"], vehicle)
+    for t in terrains or []:
+        for v in (speeds.min(), speeds.max()):
+            run_steps(vehicle, t, float(v), dt, "--speeds", where=t.name or t.label)
+    if heights is not None:
+        from ..speed_limit import obstacle_terrain
+
+        for h in heights:
+            for v in (ospeeds.min(), ospeeds.max()):
+                run_steps(vehicle, obstacle_terrain(h), float(v), dt, "--obstacle-speeds"
+                          if args.obstacle_speeds else "--speeds", where=f"the {h:g}-in obstacle")
     common = dict(refine=not args.no_refine, xtol_mph=args.xtol, dt=dt,
                   chunk_size=args.chunk_size, memory_mb=args.memory_mb,
                   progress=not args.no_progress)

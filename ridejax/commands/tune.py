@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 from ._shared import add_force, guard, terrain_files, vehicle_file
 
@@ -42,7 +43,7 @@ def _speeds(text: str) -> list[float]:
     except ValueError:
         raise InputError("comma-separated speeds in mph, e.g. 10,15,20", field="--speeds",
                          value=text) from None
-    if not out or not all(v > 0 for v in out):
+    if not out or not all(math.isfinite(v) and v > 0 for v in out):
         raise InputError("positive speeds (mph)", field="--speeds", value=text)
     return out
 
@@ -51,14 +52,20 @@ def run(args) -> int:
     from ..cards import read_vehicle, write_vehicle
     from ..design import DesignSpace
     from ..errors import InputError
-    from ._shared import load_terrain, load_vehicle
+    from ._shared import load_terrain, load_vehicle, number, run_steps
     from ..tune import tune
 
     guard(args, {"--out": args.out},
           [vehicle_file(args.vehicle), *(f for t in args.terrain for f in terrain_files(t))])
+    speeds = _speeds(args.speeds)
+    number(args.steps, "--steps", "optimizer steps", low=1, low_ok=True, high=100_000,
+           integer=True)
+    number(args.learning_rate, "--learning-rate", "an Adam step (typical changes)")
     vehicle = load_vehicle(args.vehicle)
     terrains = [load_terrain(t, vehicle) for t in args.terrain]
-    speeds = _speeds(args.speeds)
+    for spec, t in zip(args.terrain, terrains, strict=True):
+        for v in (min(speeds), max(speeds)):
+            run_steps(vehicle, t, v, None, "--speeds", where=str(spec))
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
     if not vary or not set(vary) <= {"damper", "spring"}:
         raise InputError("damper and/or spring", field="--vary", value=args.vary)
