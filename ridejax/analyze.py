@@ -83,7 +83,7 @@ def _check_record(data: dict, file: str) -> None:
 
     def numeric(key, ndim=None):
         a = np.asarray(data[key])
-        if not (np.issubdtype(a.dtype, np.number) and not np.issubdtype(a.dtype, np.complexfloating)):
+        if a.dtype.kind not in "iuf":
             raise bad(f"real numbers (found {a.dtype})", key)
         if ndim is not None and a.ndim != ndim:
             raise bad(f"an array of {ndim} dimension(s)", key, a.shape)

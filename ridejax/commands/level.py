@@ -21,7 +21,8 @@ def add_parser(sub):
                    "one per wheel, front to rear (asked for when omitted)")
     p.add_argument("-o", "--out", default="VEHLEV.veh",
                    help="leveled vehicle file (default VEHLEV.veh, the report's name)")
-    p.add_argument("--force", action="store_true", help="replace an existing file (never the input vehicle)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing file (never the input vehicle)")
     return p
 
 
