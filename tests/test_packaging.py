@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 
@@ -30,11 +31,38 @@ def test_wheel_ships_builtin_vehicle_and_catalog(wheel):
         assert f"ridejax/data/terrains/{t}.ter" in names
 
 
+def _outer_site_packages() -> list[str]:
+    """Where the running interpreter finds its packages (jax, numpy, ...): its
+    site-packages, and the user's if enabled, whatever kind of environment it is (a venv,
+    a conda env or the system Python)."""
+    import site
+
+    dirs = list(site.getsitepackages())
+    if site.ENABLE_USER_SITE:
+        dirs.append(site.getusersitepackages())
+    return [d for d in dirs if os.path.isdir(d)]
+
+
 def test_installed_wheel_runs_the_quickstart(wheel, tmp_path):
+    """The wheel, installed into a fresh venv that sees the running environment's packages.
+
+    ``--system-site-packages`` would show the *base* interpreter's packages, not a venv's or
+    a conda env's; instead the fresh venv gets a ``.pth`` file listing the running
+    interpreter's site-packages (after its own, so the wheel's ridejax comes first; the
+    folders are added without their own ``.pth`` files, so an editable install of
+    ridejax there stays invisible).  The wheel is installed by the running pip into the
+    new venv's site-packages, so the venv needs no pip of its own.
+    """
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True,
+    purelib = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True, capture_output=True, text=True).stdout.strip()
+    (Path(purelib) / "_outer_environment.pth").write_text(
+        "\n".join(_outer_site_packages()) + "\n")
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
+                    "--no-build-isolation", "--target", purelib, str(wheel)], check=True,
                    capture_output=True)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     code = (
