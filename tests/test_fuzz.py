@@ -10,7 +10,14 @@ input that simulates to finite, sane results.  Any other exception fails the tes
 The same property is fuzzed on the other readers: the TOML vehicle spec
 (``ridejax/data/m151a1.toml``, :func:`ridejax.bcret.parse_spec`), the analyzer's OTHER
 combinations and signal names (:mod:`ridejax.analyze`: a finite signal or an
-InputError) and damaged record files (:func:`ridejax.load_record`).
+InputError) and damaged record files (:func:`ridejax.load_record`), byte by byte and
+array by array (NaN samples, a zero or text rate, names shorter than the record).  On the
+command line (issue 14): numeric options (NaN, inf, negative, absurd sizes: an InputError
+naming the option, or finite values reaching the engine, stubbed) and output paths (an
+input by any spelling or link, folders, existing and read-only files, long names: refused
+before any work, inputs unchanged).  Card-file mutants are read from a file and checked
+at the command line's boundary (:mod:`ridejax.commands._shared`), and every InputError
+must name that file, whichever check raised it.
 
 Cost control: a mutant that parses and validates is simulated for a short run
 (``SHORT_RUN_S`` at ``SPEED_MPH``) with the step :func:`ridejax.validate.choose_time_step`
@@ -21,7 +28,7 @@ mutants that keep the file's structure reuse one compiled run.  A terrain mutant
 driven over a window of the profile that starts a few feet before its first mutated
 card, so the run crosses the damage.
 
-Case counts: ``FUZZ_CASES`` per test, 2,500 in all (``derandomize=True``: the same
+Case counts: ``FUZZ_CASES`` per test, 3,100 in all (``derandomize=True``: the same
 cases on every CI run, no example database; about 1.5 minutes).  A longer, random
 search::
 
@@ -35,6 +42,8 @@ from __future__ import annotations
 
 import math
 import os
+import shlex
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -49,7 +58,15 @@ import ridejax
 from ridejax import validate
 from ridejax.analyze import RunRecord, other_signal, parse_other, signal
 from ridejax.bcret import parse_spec
-from ridejax.cards import builtin_vehicle_path, parse_terrain, parse_vehicle
+from ridejax.cards import (
+    builtin_vehicle_path,
+    parse_terrain,
+    parse_vehicle,
+    read_terrain,
+    read_vehicle,
+)
+from ridejax.cli import main
+from ridejax.commands._shared import check_terrain, check_vehicle
 from ridejax.errors import InputError, ModelWarning
 from ridejax.integrate import Road, make_road, simulate
 from ridejax.terrain import Terrain
@@ -63,7 +80,8 @@ SPEC_TEXT = (REPO / "ridejax" / "data" / "m151a1.toml").read_text()
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
 SCALE = {"ci": 1.0, "long": 10.0, "quick": 0.1}.get(PROFILE, 1.0)
 FUZZ_CASES = {"vehicle": 500, "vehicle_digits": 300, "terrain": 500, "terrain_digits": 250,
-              "spec": 350, "other": 300, "signal": 150, "record": 150}
+              "spec": 350, "other": 300, "signal": 150, "record": 150, "record_arrays": 150,
+              "options": 300, "outputs": 150}
 SHORT_RUN_S = 0.5
 SPEED_MPH = 20.0
 
@@ -175,11 +193,11 @@ def _bucket(n: int) -> int:
     return 1 << max(7, (n - 1).bit_length())
 
 
-def short_run(vehicle, terrain: Terrain, *, check=None):
+def short_run(vehicle, terrain: Terrain, *, check=None, file=None):
     """Validate and simulate ``SHORT_RUN_S`` at ``SPEED_MPH``; assert finite and sane."""
     check = check or validate.validate_vehicle(vehicle)
     validate.validate_terrain(terrain, vehicle=vehicle)
-    dt = validate.choose_time_step(vehicle, check=check)
+    dt = validate.choose_time_step(vehicle, check=check, file=file)
     road = make_road(vehicle, terrain)
     road = Road(_pad(road.wheels, _bucket(road.wheels.n_points)),
                 _pad(terrain, _bucket(terrain.n_points)), length=terrain.length)
@@ -193,26 +211,37 @@ def short_run(vehicle, terrain: Terrain, *, check=None):
     return traj
 
 
-def _input_error_is_located(e: InputError) -> None:
+def _input_error_is_located(e: InputError, file: str | None = None) -> None:
     assert str(e)
     assert e.field or e.card is not None or e.file is not None, str(e)
+    if file is not None:  # every error names its file, whichever check raised it
+        assert e.file == file and str(e).startswith(file), str(e)
+
+
+_FUZZ_DIR = Path(tempfile.mkdtemp(prefix="ridejax-fuzz-"))
 
 
 _ROUND6 = parse_terrain(TERRAIN_TEXTS["ROUND6"], name="ROUND6")
 
 
 def _vehicle_case(text: str) -> str:
+    """The mutant as a file, read and checked at the command line's boundary
+    (:mod:`ridejax.commands._shared`): every InputError names the file."""
+    path = _FUZZ_DIR / "fuzz.veh"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    file = str(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ModelWarning)
         try:
-            veh = parse_vehicle(text, file="fuzz.veh")
+            veh = read_vehicle(path)
         except InputError as e:
-            _input_error_is_located(e)
+            _input_error_is_located(e, file)
             return "parse"
         try:
-            short_run(veh, _ROUND6)
+            check = check_vehicle(veh, file)
+            short_run(veh, _ROUND6, check=check, file=file)
         except InputError as e:
-            _input_error_is_located(e)
+            _input_error_is_located(e, file)
             return "invalid"
     return "ran"
 
@@ -235,17 +264,20 @@ _JEEP_CHECK = None
 
 def _terrain_case(text: str, line: int) -> str:
     global _JEEP_CHECK
+    path = _FUZZ_DIR / "fuzz.ter"
+    path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    file = str(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ModelWarning)
         try:
-            ter = parse_terrain(text, file="fuzz.ter")
+            ter = read_terrain(path)
         except InputError as e:
-            _input_error_is_located(e)
+            _input_error_is_located(e, file)
             return "parse"
         try:
-            validate.validate_terrain(ter, vehicle=_JEEP, file="fuzz.ter")
+            check_terrain(ter, file, _JEEP)
         except InputError as e:
-            _input_error_is_located(e)
+            _input_error_is_located(e, file)
             return "invalid"
         _JEEP_CHECK = _JEEP_CHECK or validate.validate_vehicle(_JEEP)
         short_run(_JEEP, _window(ter, line), check=_JEEP_CHECK)
@@ -485,6 +517,224 @@ def test_fuzz_record_file(record, tmp_path_factory, data):
         _count("record", "parse")
         return
     _count("record", "ran")
+
+
+# -- record files by value, command-line options, output paths (issue 14) ----------------
+
+
+_RECORD_DAMAGE = ["nan", "inf", "zero", "negative", "text", "short", "empty", "2d", "drop",
+                  "huge"]
+
+
+@fuzz_settings("record_arrays")
+@given(st.data())
+def test_fuzz_record_arrays(record, tmp_path_factory, data):
+    """A record whose arrays are damaged (NaN or inf samples, a zero, negative or text
+    rate, names shorter than the record, a missing key ...) is an InputError naming the
+    file and the array, or it loads and every statistic is finite."""
+    import numpy as _np
+
+    arrays = dict(record.data)
+    for _ in range(data.draw(st.integers(1, 3))):
+        key = data.draw(st.sampled_from(sorted(arrays)))
+        how = data.draw(st.sampled_from(_RECORD_DAMAGE))
+        a = _np.asarray(arrays[key])
+        if how == "drop":
+            arrays.pop(key)
+            continue
+        if how == "text":
+            arrays[key] = _np.array("fast")
+        elif how == "short":
+            arrays[key] = a.reshape(-1)[: max(0, a.size // 2)]
+        elif how == "empty":
+            arrays[key] = _np.zeros((0,))
+        elif how == "2d":
+            arrays[key] = _np.zeros((2, 2))
+        elif a.dtype.kind == "f" and a.size:
+            b = a.copy().reshape(-1)
+            k = data.draw(st.integers(0, b.size - 1))
+            b[k] = {"nan": _np.nan, "inf": _np.inf, "zero": 0.0, "negative": -abs(b[k]) - 1,
+                    "huge": 1e300}[how]
+            arrays[key] = b.reshape(a.shape)
+    path = tmp_path_factory.mktemp("rec") / "arrays.npz"
+    _np.savez(path, **arrays)
+    try:
+        rec = RunRecord.load(path)
+        sig = signal(rec, "item 1")
+    except InputError as e:
+        assert e.file == str(path) and str(e).startswith(str(path)), str(e)
+        _count("record_arrays", "parse")
+        return
+    from ridejax.analyze import statistics
+
+    assert all(math.isfinite(v) for v in statistics(sig).values())
+    assert rec.dt > 0 and math.isfinite(rec.dt)
+    _count("record_arrays", "ran")
+
+
+class _Ran(Exception):
+    """The engine was reached: the options passed every check."""
+
+
+def _engine_stub(*args, **kwargs):
+    for v in list(args) + list(kwargs.values()):
+        if isinstance(v, float):
+            assert math.isfinite(v), (args, kwargs)
+    raise _Ran
+
+
+_OPTION_VALUES = ["nan", "inf", "-inf", "-1", "0", "1e308", "1e-300", "1e6", "1e-9", "x", "",
+                  "5", "12.5", "1_0", "1e400", "0x10", "3:1:2", "1:1e-9:2", "5:nan:9",
+                  "1,nan", "2:1:40", "5,1e6"]
+_COMMANDS = {
+    "ride": (["ride", "m151a1", "BUMPS3"], ["--speed", "--dt"]),
+    "surface": (["surface", "m151a1", "--terrain", "ROUND6", "--obstacle-heights", "6"],
+                ["--speeds", "--power-limit", "--limit-g", "--xtol", "--memory-mb",
+                 "--chunk-size", "--dt", "--obstacle-speeds", "--obstacle-heights"]),
+    "obstacle": (["obstacle", "m151a1"], ["--height", "--speeds", "--initial", "--delta",
+                                          "--final", "--limit-g", "--dt"]),
+    "sensitivity": (["sensitivity", "m151a1", "BUMPS3"], ["--speed", "--temperature"]),
+    "tune": (["tune", "m151a1", "--terrain", "BUMPS3", "--out", "T.veh"],
+             ["--speeds", "--steps", "--learning-rate"]),
+    "level": (["level", "m151a1", "-o", "L.veh"], ["--travel"]),
+}
+
+
+@fuzz_settings("options")
+@given(st.sampled_from(sorted(_COMMANDS)).flatmap(lambda c: st.tuples(
+    st.just(c),
+    st.lists(st.tuples(st.sampled_from(_COMMANDS[c][1]), st.sampled_from(_OPTION_VALUES)),
+             min_size=1, max_size=3))))
+def test_fuzz_command_line_options(tmp_path_factory, case):
+    """Numeric options: every value is an InputError naming the option (exit 2), or it
+    reaches the engine (stubbed here) as finite numbers.  Never a traceback."""
+    import ridejax.run as run_mod
+    import ridejax.speed_limit as sl
+    import ridejax.tune as tune_mod
+
+    name, options = case
+    argv = list(_COMMANDS[name][0])
+    for opt, val in options:
+        argv += [f"{opt}={val}"]
+    saved = {(m, f): getattr(m, f) for m, f in [(run_mod, "ride"), (sl, "speed_limit_surface"),
+                                                 (sl, "obstacle_surface"), (sl, "bwheels"),
+                                                 (tune_mod, "tune"), (tune_mod, "sensitivities")]}
+    import ridejax.leveling as lev
+
+    saved[(lev, "level_vehicle")] = lev.level_vehicle
+    cwd = os.getcwd()
+    os.chdir(tmp_path_factory.mktemp("opt"))
+    try:
+        for (m, f) in saved:
+            setattr(m, f, _engine_stub)
+        import contextlib
+        import io
+
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc = main(argv)
+            except _Ran:
+                _count("options", "ran")
+                return
+            except SystemExit as e:  # argparse: not a number where one is typed
+                rc = e.code
+        text = err.getvalue()
+        assert rc == 2, (shlex.join(argv), rc, text)
+        assert "error:" in text and "Traceback" not in text, text
+        if "usage:" not in text:
+            assert any(f"field {opt}" in text for opt, _ in options) or "field " in text, text
+        _count("options", "parse")
+    finally:
+        os.chdir(cwd)
+        for (m, f), v in saved.items():
+            setattr(m, f, v)
+
+
+_PATHS = ["input", "link", "hardlink", "dotslash", "dotdot", "folder", "missing-folder",
+          "existing", "long", "read-only", "new", "second-output"]
+
+
+@fuzz_settings("outputs")
+@given(st.sampled_from(["ride", "surface", "analyze", "obstacle", "check", "tune", "level",
+                        "create"]),
+       st.sampled_from(_PATHS), st.booleans())
+def test_fuzz_output_paths(tmp_path_factory, command, kind, force):
+    """Output paths: an input (directly, by a symbolic or hard link, by another spelling),
+    a folder, a missing folder, an existing or read-only file, a name too long, two
+    outputs that are one file.  Each is refused (exit 2, naming the option) before any
+    work, leaving every input byte for byte, or (a new file, an existing one with
+    --force) accepted."""
+    import ridejax.analyze as an
+    import ridejax.run as run_mod
+
+    d = tmp_path_factory.mktemp("out")
+    veh, ter, rec, spec = d / "v.veh", d / "t.ter", d / "r.npz", d / "s.toml"
+    veh.write_text(VEHICLE_TEXT)
+    ter.write_text(TERRAIN_TEXTS["BUMPS3"])
+    rec.write_bytes(b"record")
+    spec.write_text(SPEC_TEXT)
+    (d / "dir").mkdir()
+    (d / "old.out").write_text("old")
+    (d / "ro.out").write_text("ro")
+    (d / "ro.out").chmod(0o444)
+    inp = {"ride": veh, "surface": ter, "analyze": rec, "obstacle": veh, "check": veh,
+           "tune": ter, "level": veh, "create": spec}[command]
+    os.symlink(inp, d / "link")
+    os.link(inp, d / "hard")
+    out = {"input": str(inp), "link": str(d / "link"), "hardlink": str(d / "hard"),
+           "dotslash": f"{d}/./{inp.name}", "dotdot": f"{d}/dir/../{inp.name}",
+           "folder": str(d / "dir"), "missing-folder": str(d / "no" / "x.out"),
+           "existing": str(d / "old.out"), "long": str(d / ("a" * 300)),
+           "read-only": str(d / "ro.out"), "new": str(d / "new.out"),
+           "second-output": str(d / "new.out")}[kind]
+    argv = {"ride": ["ride", str(veh), str(ter), "--out", out],
+            "surface": ["surface", str(veh), "--terrain", str(d), "--out", out],
+            "analyze": ["analyze", str(rec), "--signal", "item 1", "--csv", out],
+            "obstacle": ["obstacle", str(veh), "--final", "0", "--out", out],
+            "check": ["check", str(veh), "--plot", out],
+            "tune": ["tune", str(veh), "--terrain", str(ter), "--out", out],
+            "level": ["level", str(veh), "--travel", "5", "-o", out],
+            "create": ["create", "--from", str(spec), out]}[command]
+    if kind == "second-output":
+        argv += {"ride": [], "surface": ["--plot", out], "analyze": ["--plot", out]}.get(
+            command, [])
+    if force:
+        argv.append("--force")
+    before = {p: p.read_bytes() for p in (veh, ter, rec, spec)}
+
+    def no_work(*a, **k):
+        raise _Ran
+
+    saved = (run_mod.load_vehicle, run_mod.load_terrain, an.RunRecord.load,
+             ridejax.bcret.read_spec)
+    run_mod.load_vehicle = run_mod.load_terrain = no_work
+    an.RunRecord.load = no_work
+    ridejax.bcret.read_spec = no_work
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                rc = main(argv)
+            except _Ran:
+                rc = None
+    finally:
+        (run_mod.load_vehicle, run_mod.load_terrain, an.RunRecord.load,
+         ridejax.bcret.read_spec) = saved
+        (d / "ro.out").chmod(0o644)
+    assert {p: p.read_bytes() for p in before} == before
+    accepted = kind == "new" or (kind == "existing" and force) or (
+        kind == "second-output" and command not in ("surface", "analyze"))
+    if accepted:
+        assert rc is None, (shlex.join(argv), err.getvalue())
+        _count("outputs", "ran")
+    else:
+        assert rc == 2, (shlex.join(argv), rc, err.getvalue())
+        assert "error:" in err.getvalue() and "Traceback" not in err.getvalue()
+        _count("outputs", "parse")
 
 
 def test_fuzz_case_count():

@@ -86,22 +86,28 @@ def load_vehicle(spec):
     the file is read, so that an error names the file and card whichever check raises it;
     their warnings are left to the run, which checks again (in a few ms) and says them once.
     """
-    import warnings
-
-    from .. import validate
-    from ..errors import InputError
     from ..run import load_vehicle as _load
 
     file = vehicle_file(spec)
     vehicle = _load(spec)
+    check_vehicle(vehicle, file)
+    return vehicle
+
+
+def check_vehicle(vehicle, file):
+    """:func:`ridejax.validate.validate_vehicle`, silent, every error naming ``file``."""
+    import warnings
+
+    from .. import validate
+    from ..errors import InputError
+
     label = None if file is None else str(file)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            validate.validate_vehicle(vehicle, file=label)
+            return validate.validate_vehicle(vehicle, file=label)
     except InputError as e:
         raise located(e, label) from None
-    return vehicle
 
 
 def check_terrain(terrain, file, vehicle=None) -> None:
