@@ -34,8 +34,8 @@ search::
 
     HYPOTHESIS_PROFILE=long python3 -m pytest tests/test_fuzz.py
 
-runs ten times as many cases (25,000) with fresh random seeds: about 6 minutes on this
-project's shared 2-core machine.
+runs ten times as many cases (31,000) with fresh random seeds (before the command-line
+cases were added, 25,000 took about 6 minutes on this project's shared 2-core machine).
 """
 
 from __future__ import annotations
