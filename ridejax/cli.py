@@ -14,6 +14,7 @@ sweeps use every core); ``RIDEJAX_FAST_CPU_LOOPS=0`` keeps XLA's defaults.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -63,6 +64,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
+        if getattr(args, "json", False):  # the format asked for, even now
+            import json
+
+            print(json.dumps({"interrupted": True, "command": args.command,
+                              "message": "interrupted by the user; nothing was written"}))
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
@@ -88,6 +94,34 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{prog}: internal error: {type(e).__name__}: {text} "
               "(run with --debug for details)", file=sys.stderr)
         return 1
+
+
+def _keep_interrupts() -> None:
+    """Make a Ctrl-C that lands in a garbage-collector callback count.
+
+    Python raises KeyboardInterrupt in whatever Python code runs when the signal arrives;
+    inside a ``gc`` callback (JAX registers one) the exception is printed as "Exception
+    ignored" and lost, and the command ran on to the end.  The unraisable hook sees it:
+    the interrupt is raised again 20 ms later (by a one-shot SIGALRM), in whatever code
+    runs then, which is ordinary code (or, rarely, another callback: then once more).
+    """
+    import signal
+
+    default = sys.unraisablehook
+
+    def again(signum, frame):
+        raise KeyboardInterrupt
+
+    def hook(unraisable):
+        if (unraisable.exc_type is not None and issubclass(unraisable.exc_type,
+                                                           KeyboardInterrupt)
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            signal.signal(signal.SIGALRM, again)
+            signal.setitimer(signal.ITIMER_REAL, 0.02)
+            return
+        default(unraisable)
+
+    sys.unraisablehook = hook
 
 
 def _quiet_stdout() -> None:
@@ -118,13 +152,26 @@ def entry() -> None:
     """
     from .xla_options import _configure_command_line
 
-    _configure_command_line()  # before any computation: XLA reads its flags once
-    status = main()
+    _keep_interrupts()
+    try:
+        _configure_command_line()  # before any computation: XLA reads its flags once
+        status = main()
+    except KeyboardInterrupt:  # during start-up (importing jax), before main's handlers
+        words = [a for a in sys.argv[1:] if not a.startswith("-")][:1]
+        print(f"{' '.join(['ridejax', *words])}: interrupted", file=sys.stderr)
+        status = 130
     try:
         sys.stdout.flush()
     except BrokenPipeError:
         _quiet_stdout()
         status = 141
+    if status == 130:
+        # An interrupted computation may still be running on XLA's own threads; the
+        # interpreter's teardown (freeing the runtime under them) then died by SIGSEGV in
+        # 4 of 6 tries.  Everything is said and flushed: leave without the teardown.
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        os._exit(130)
     sys.exit(status)
 
 

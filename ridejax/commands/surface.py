@@ -226,9 +226,25 @@ def run(args) -> int:
             for v in (ospeeds.min(), ospeeds.max()):
                 run_steps(vehicle, obstacle_terrain(h), float(v), dt, "--obstacle-speeds"
                           if args.obstacle_speeds else "--speeds", where=f"the {h:g}-in obstacle")
+    # Where the run is, for an honest message on Ctrl-C: setting up a grid (bridging,
+    # validation, before its first chunk), running it, or refining its crossings.
+    phase = {"what": "terrain", "stage": "setup"}
+    bar: dict = {}
+
+    def progress(done, total):
+        phase["stage"] = "refine" if done >= total else "grid"
+        if args.no_progress:
+            return
+        if "bar" not in bar:
+            from ..sweep import _Progress
+
+            bar["bar"] = _Progress(total, True, f"{phase['what']}s")
+        bar["bar"].to(done)
+        if done >= total:
+            bar.pop("bar").close()
+
     common = dict(refine=not args.no_refine, xtol_mph=args.xtol, dt=dt,
-                  chunk_size=args.chunk_size, memory_mb=args.memory_mb,
-                  progress=not args.no_progress)
+                  chunk_size=args.chunk_size, memory_mb=args.memory_mb, progress=progress)
 
     ter = obs = None
     try:
@@ -236,23 +252,52 @@ def run(args) -> int:
             ter = speed_limit_surface(vehicle, terrains, speeds, limit_w=args.power_limit,
                                       **common)
         if heights is not None:
+            phase.update(what="obstacle", stage="setup")
             obs = obstacle_surface(vehicle, heights, ospeeds, limit_g=args.limit_g,
                                    lowpass=args.lowpass, **common)
     except SweepInterrupted as e:
+        if "bar" in bar:
+            bar.pop("bar").close()
         g = e.partial
-        done = int(np.isfinite(next(iter(g.values.values()))).sum()) if g.values else 0
-        names = g.names
-        print(_grid_table(g, "absorbed_power_w" if ter is None and terrains is not None
-                          else ("peak_g_30hz" if args.lowpass else "peak_g"),
-                          "INTERRUPTED: the runs finished so far", names,
-                          [f"{x:.2f}IN" for x in g.rms_in]))
-        print(f"ridejax surface: interrupted after {g.chunks_done} of {g.chunks_total} "
-              f"chunks ({done} of {len(names) * g.speeds_mph.size} runs); the table above "
-              "is all that was kept; nothing was written", file=sys.stderr)
+        metric = ("absorbed_power_w" if phase["what"] == "terrain"
+                  else ("peak_g_30hz" if args.lowpass else "peak_g"))
+        vals = np.asarray(g.values.get(metric, np.full((len(g.names), g.speeds_mph.size),
+                                                       np.nan)))
+        done = int(np.isfinite(vals).sum())
+        runs = len(g.names) * g.speeds_mph.size
+        note = (f"interrupted in the {phase['what']} grid after {g.chunks_done} of "
+                f"{g.chunks_total} chunks ({done} of {runs} runs)")
+        if args.json:
+            print(json.dumps({
+                "interrupted": True, "message": note + "; nothing was written",
+                "vehicle": vehicle.name, "grid": phase["what"], "metric": metric,
+                "chunks_done": g.chunks_done, "chunks_total": g.chunks_total,
+                "speeds_mph": [float(v) for v in g.speeds_mph], "names": list(g.names),
+                "values": [[float(x) if np.isfinite(x) else None for x in row]
+                           for row in vals],
+            }, indent=2))
+        else:
+            col_sub = ([f"{x:.2f}IN" for x in g.rms_in] if phase["what"] == "terrain"
+                       else ["" for _ in g.names])
+            print(_grid_table(g, metric, "INTERRUPTED: the runs finished so far", g.names,
+                              col_sub))
+        print(f"ridejax surface: {note}; the {'JSON' if args.json else 'table'} above is "
+              "all that was kept; nothing was written", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
-        print("ridejax surface: interrupted while refining the limiting speeds (the grid was "
-              "finished but is not printed); nothing was written", file=sys.stderr)
+        if "bar" in bar:
+            bar.pop("bar").close()
+        if phase["stage"] == "refine":
+            note = (f"interrupted while refining the {phase['what']} limiting speeds (the "
+                    "grid was finished but is not printed)")
+        else:
+            note = (f"interrupted while setting up the {phase['what']} grid (before its "
+                    "first chunk finished)")
+        if args.json:
+            print(json.dumps({"interrupted": True, "message": note + "; nothing was written",
+                              "vehicle": vehicle.name, "grid": phase["what"],
+                              "stage": phase["stage"]}, indent=2))
+        print(f"ridejax surface: {note}; nothing was written", file=sys.stderr)
         return 130
 
     # Diverged runs were left out of the limiting speeds (speed_limit marks the rows

@@ -1,0 +1,103 @@
+"""Ctrl-C (issue 14): every interruption exits 130 with the right message and format.
+
+The real signal, in a child process, after the imports (a Ctrl-C during ``import jax``
+itself is Python's, see the README): no segmentation fault at exit, the message, and
+with ``--json`` a JSON object on stdout.  The surface's messages by stage are checked in
+process, with the engine stubbed to raise where a Ctrl-C would land.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ridejax.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+
+_CHILD = """
+import sys
+import ridejax, ridejax.cli, ridejax.run  # the imports first: the test signals after them
+sys.argv = ["ridejax", *sys.argv[1:]]
+print("ready", file=sys.stderr, flush=True)
+ridejax.cli.entry()
+"""
+
+
+def _interrupt(argv: list[str], after_s: float):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env.pop("PYTEST_CURRENT_TEST", None)
+    p = subprocess.Popen([sys.executable, "-c", _CHILD, *argv], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert p.stderr.readline().strip() == "ready"
+    time.sleep(after_s)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=300)
+    return p.returncode, out, err
+
+
+@pytest.mark.parametrize("after_s", [1.0, 4.0])
+def test_ctrl_c_during_a_ride_exits_130_without_a_crash(after_s):
+    rc, out, err = _interrupt(["ride", "m151a1", "RAND300", "--speed", "0.1", "--json"],
+                              after_s)
+    assert rc == 130, (rc, err)  # not -11 (SIGSEGV at exit) nor -2
+    assert err.strip().endswith("ridejax ride: interrupted"), err
+    assert "Traceback" not in err and "Exception ignored" not in err
+    assert json.loads(out)["interrupted"] is True
+
+
+@pytest.mark.slow
+def test_ctrl_c_six_times():
+    for k in range(6):
+        rc, out, err = _interrupt(["ride", "m151a1", "RAND300", "--speed", "0.1"],
+                                  0.5 + 1.5 * k)
+        assert rc == 130 and "interrupted" in err and "Traceback" not in err, (k, rc, err)
+
+
+def _stub(monkeypatch, exc):
+    import ridejax.speed_limit as sl
+
+    def raiser(*a, **k):
+        raise exc
+
+    monkeypatch.setattr(sl, "speed_limit_surface", raiser)
+
+
+def test_surface_ctrl_c_before_the_grid_says_so(monkeypatch, capsys):
+    _stub(monkeypatch, KeyboardInterrupt())
+    assert main(["surface", "m151a1", "--terrain", "ROUND6", "--speeds", "5,6"]) == 130
+    err = capsys.readouterr().err
+    assert "while setting up the terrain grid" in err and "refining" not in err, err
+    assert main(["surface", "m151a1", "--terrain", "ROUND6", "--speeds", "5,6",
+                 "--json"]) == 130
+    out = json.loads(capsys.readouterr().out)
+    assert out["interrupted"] is True and out["stage"] == "setup"
+
+
+def test_surface_ctrl_c_in_the_grid_keeps_the_requested_format(monkeypatch, capsys):
+    from ridejax.sweep import SweepInterrupted, SweepResult
+
+    vals = np.array([[0.5, np.nan]])
+    partial = SweepResult(speeds_mph=np.array([5.0, 6.0]), names=["ROUND6"],
+                          labels=["x"], rms_in=np.array([0.3]),
+                          values={"absorbed_power_w": vals}, n_steps=10, dt=1e-3,
+                          chunk_size=1, chunks_done=1, chunks_total=2, n_devices=1)
+    _stub(monkeypatch, SweepInterrupted(partial))
+    assert main(["surface", "m151a1", "--terrain", "ROUND6", "--speeds", "5,6",
+                 "--json"]) == 130
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["interrupted"] is True and out["values"] == [[0.5, None]]
+    assert "1 of 2 chunks (1 of 2 runs)" in cap.err and "JSON above" in cap.err
+    assert main(["surface", "m151a1", "--terrain", "ROUND6", "--speeds", "5,6"]) == 130
+    cap = capsys.readouterr()
+    assert "INTERRUPTED: the runs finished so far" in cap.out and "table above" in cap.err
