@@ -44,10 +44,9 @@ def _parse_travel(text: str, n: int):
 def run(args) -> int:
     from ..bcret import DialogueEnded, _Asker
     from ..cards import write_vehicle
-    from ..errors import InputError
     from ..leveling import level_vehicle, static_state
-    from ._shared import load_vehicle
     from ..units import INCH
+    from ._shared import load_vehicle
     from .create import _input_echoing
 
     out = Path(args.out)

@@ -42,8 +42,8 @@ def _keyed(rows) -> dict:
 
 def run(args) -> int:
     from ..objectives import DEFAULT_PEAK_TEMPERATURE_G
-    from ._shared import load_terrain, load_vehicle, number, run_steps
     from ..tune import sensitivities
+    from ._shared import load_terrain, load_vehicle, number, run_steps
 
     number(args.speed, "--speed", "a speed (mph)")
     temp = DEFAULT_PEAK_TEMPERATURE_G if args.temperature is None else args.temperature

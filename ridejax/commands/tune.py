@@ -52,8 +52,8 @@ def run(args) -> int:
     from ..cards import read_vehicle, write_vehicle
     from ..design import DesignSpace
     from ..errors import InputError
-    from ._shared import load_terrain, load_vehicle, number, run_steps
     from ..tune import tune
+    from ._shared import load_terrain, load_vehicle, number, run_steps
 
     guard(args, {"--out": args.out},
           [vehicle_file(args.vehicle), *(f for t in args.terrain for f in terrain_files(t))])
