@@ -75,6 +75,67 @@ _REQUIRED = ("record", "t", "item_names", "item_units", "vehicle_name", "terrain
              "tandem_pitch_rad", "tandem_front", "tandem_arm_ft", "tandem_pivot_x_ft")
 
 
+def _check_record(data: dict, file: str) -> None:
+    """Refuse a damaged record file: shapes, names, units, sample rate, non-finite samples."""
+
+    def bad(expected, field, value=None):
+        return InputError(expected, file=file, field=field, value=value)
+
+    def numeric(key, ndim=None):
+        a = np.asarray(data[key])
+        if a.dtype.kind not in "iuf":
+            raise bad(f"real numbers (found {a.dtype})", key)
+        if ndim is not None and a.ndim != ndim:
+            raise bad(f"an array of {ndim} dimension(s)", key, a.shape)
+        if not np.all(np.isfinite(a)):
+            idx = np.argwhere(~np.isfinite(a))[0]
+            where = ", ".join(str(int(i)) for i in idx)
+            raise bad(f"finite numbers (a non-finite value at index [{where}])", key,
+                      a[tuple(idx)].item())
+        return a
+
+    wx = numeric("wheel_x_ft", 1)
+    nw = wx.size
+    rec = numeric("record", 2)
+    n_items = 6 + 4 * nw
+    if rec.shape[1] != n_items or rec.shape[0] < 2:
+        raise bad(f"a record of shape (n >= 2, {n_items}) for {nw} wheels", "record", rec.shape)
+    n = rec.shape[0]
+    t = numeric("t", 1)
+    if t.size != n:
+        raise bad(f"{n} sample times, one per record row", "t", t.shape)
+    if not np.all(np.diff(t) > 0):
+        raise bad("increasing sample times", "t")
+    rate = numeric("sample_rate_hz", 0)
+    if not float(rate) > 0:
+        raise bad("a sample rate > 0 (Hz)", "sample_rate_hz", float(rate))
+    if not np.allclose(np.diff(t), 1.0 / float(rate), rtol=1e-6, atol=0.0):
+        raise bad(f"sample times {1.0 / float(rate):g} s apart (sample_rate_hz = "
+                  f"{float(rate):g})", "t")
+    for key in ("item_names", "item_units"):
+        a = np.asarray(data[key])
+        if a.dtype.kind not in "US" or a.shape != (n_items,):
+            raise bad(f"{n_items} texts, one per record item", key, f"{a.dtype} {a.shape}")
+    for key in ("vehicle_name", "terrain_label"):
+        a = np.asarray(data[key])
+        if a.dtype.kind not in "US" or a.ndim != 0:
+            raise bad("one text", key, f"{a.dtype} {a.shape}")
+    numeric("speed_mph", 0)
+    numeric("driver_x_ft", 0)
+    numeric("driver_y_ft", 0)
+    front = np.asarray(data["tandem_front"])
+    nt = front.size
+    if front.dtype.kind not in "iu" or front.ndim != 1 or np.any(front < 0) or np.any(
+            front > nw - 2):
+        raise bad(f"tandem front-wheel indices from 0 to {nw - 2}", "tandem_front")
+    for key in ("tandem_arm_ft", "tandem_pivot_x_ft"):
+        if numeric(key, 1).size != nt:
+            raise bad(f"{nt} values, one per tandem", key)
+    for key in ("tandem_pitch_rad", "tandem_pitch_rate_radps", "tandem_pitch_accel_radps2"):
+        if key in data and numeric(key, 2).shape != (n, nt):
+            raise bad(f"an array of shape ({n}, {nt})", key, np.asarray(data[key]).shape)
+
+
 @dataclasses.dataclass(frozen=True)
 class RunRecord:
     """A run's record file (:func:`ridejax.run.save_record`), ready to analyze.
@@ -97,11 +158,7 @@ class RunRecord:
         if missing:
             raise InputError(f"a ridejax record file (keys {', '.join(missing)} missing)",
                              file=str(path))
-        rec = np.asarray(data["record"])
-        n_wheels = int(np.asarray(data["wheel_x_ft"]).size)
-        if rec.ndim != 2 or rec.shape[1] != 6 + 4 * n_wheels or rec.shape[0] < 2:
-            raise InputError(f"a record of shape (n >= 2, {6 + 4 * n_wheels})",
-                             file=str(path), field="record", value=rec.shape)
+        _check_record(data, str(path))
         return cls(str(path), data)
 
     @property
@@ -377,6 +434,11 @@ def parse_other(text: str) -> list[tuple[int, float]]:
     return terms
 
 
+MAX_SIGNAL = 1e100
+"""Largest |value| of an OTHER signal: its squares (RMS, PSD, absorbed power) must stay
+finite for any record length."""
+
+
 def other_signal(rec: RunRecord, terms: Sequence[tuple[int, float]], label: str,
                  units: str) -> Signal:
     """OTHER: ``sum(scale * item)`` over up to three ``(item, scale)`` terms.
@@ -399,10 +461,13 @@ def other_signal(rec: RunRecord, terms: Sequence[tuple[int, float]], label: str,
     with np.errstate(over="ignore", invalid="ignore"):
         for k, s in terms:
             values = values + s * rec.item(k)
+    how = " + ".join(f"{s:g} x item {k}" for k, s in terms).replace("+ -", "- ")
     if not np.all(np.isfinite(values)):  # e.g. 1e308*item1 overflows
         raise InputError("scale factors that keep the signal finite", field="OTHER",
-                         value=[s for _, s in terms])
-    how = " + ".join(f"{s:g} x item {k}" for k, s in terms).replace("+ -", "- ")
+                         value=how)
+    if np.max(np.abs(values)) > MAX_SIGNAL:  # 1e200*item1: its square overflows
+        raise InputError(f"a signal within +-{MAX_SIGNAL:g} (its squares, RMS, PSD and "
+                         "absorbed power must stay finite)", field="OTHER", value=how)
     accel = all("acceleration" in rec.item_name(k)[0].lower() for k, _ in terms)
     vertical = accel and any("vertical" in rec.item_name(k)[0].lower() for k, _ in terms)
     return Signal(values, label.strip().upper(), units.strip() or "-", how,
@@ -478,12 +543,24 @@ class PrintReport:
     Each signal section opens with its identification and the limited statistics
     (n, min, max, mean); the RMS is added when statistics, PSD or absorbed power ran,
     as in 1978.  The whole file is rewritten atomically after every addition, so it is
-    complete up to the last option even if the session ends abruptly.
+    complete up to the last option even if the session ends abruptly.  An existing PRINT
+    file is appended to, as the 1978 program's PRINT file was: what it held is kept,
+    and this session follows it.
     """
 
     def __init__(self, rec: RunRecord, path: str | Path):
         self.rec = rec
         self.path = Path(path)
+        self._before = ""
+        if self.path.is_file():
+            try:
+                old = self.path.read_text(encoding="utf-8", errors="replace")
+            except OSError as e:
+                raise InputError(f"a readable PRINT file to append to ({e.strerror})",
+                                 file=str(self.path), field="--print") from None
+            self._before = old if not old or old.endswith("\n") else old + "\n"
+            if self._before:
+                self._before += "\n"
         stamp = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
         self.lines = [f"RIDEJAX ANALYZE (BANALYZE) PRINT FILE  {stamp}", "",
                       *rec.identification()]
@@ -500,7 +577,7 @@ class PrintReport:
         self.write()
 
     def write(self) -> Path:
-        return atomic_write_text(self.path, "\n".join(self.lines) + "\n")
+        return atomic_write_text(self.path, self._before + "\n".join(self.lines) + "\n")
 
 
 def stats_lines(sig: Signal) -> list[str]:
@@ -607,18 +684,24 @@ def _fail(reason: str):
     raise _Reject(reason)
 
 
-def _ask_file(a: _Asker, what: str, default: str) -> str:
+def _ask_file(a: _Asker, what: str, default: str, check=None) -> str:
     def parse(s):
         p = s.strip() or default
         folder = Path(p).parent
         if not folder.is_dir():
             raise _Reject(f"no folder {folder}")
+        if check is not None:
+            try:
+                check(p)
+            except InputError as e:
+                raise _Reject(str(e)) from None
         return p
     return a.ask(f"{what} [{default}] ? ", parse)
 
 
 def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str],
-             output_fn: Callable[[str], None], *, fmax: float = 25.0) -> None:
+             output_fn: Callable[[str], None], *, fmax: float = 25.0,
+             check_output: Callable[[str], None] | None = None) -> None:
     """The interactive BANALYZE session: signal, then options, until STOP.
 
     Args:
@@ -626,6 +709,8 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
         report: the PRINT report the session writes.
         input_fn, output_fn: as for :func:`ridejax.bcret.run_dialogue`.
         fmax: highest frequency of PSD tables and plots, Hz.
+        check_output: called with every plot or CSV file name answered; an
+            :class:`InputError` it raises (the file is an input, or exists) asks again.
 
     Raises:
         DialogueEnded: the input ended (the PRINT file is complete up to then).
@@ -663,12 +748,12 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                     output_fn(f"  PSD table written to {report.path} (df = {df:.4g} Hz, "
                               f"0 to {fmax:g} Hz)")
                 else:
-                    path = _ask_file(a, "PLOT FILE", f"psd_{slug}.png")
+                    path = _ask_file(a, "PLOT FILE", f"psd_{slug}.png", check_output)
                     plotting.plot_signal_psd(f, s, df=df, label=sig.label, units=sig.units,
                                              title=rec.title(), path=path, fmax=fmax)
                     output_fn(f"  PSD plot written to {path} (df = {df:.4g} Hz)")
             elif opt == 3:
-                path = _ask_file(a, "PLOT FILE", f"time_{slug}.png")
+                path = _ask_file(a, "PLOT FILE", f"time_{slug}.png", check_output)
                 plotting.plot_signal(rec.t, sig.values, label=sig.label, units=sig.units,
                                      title=rec.title(), path=path)
                 output_fn(f"  time plot written to {path}")
@@ -682,7 +767,7 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                         output_fn(ln)
                 else:
                     edges, counts = histogram(sig, bins)
-                    path = _ask_file(a, "PLOT FILE", f"hist_{slug}.png")
+                    path = _ask_file(a, "PLOT FILE", f"hist_{slug}.png", check_output)
                     plotting.plot_signal_histogram(edges, counts, label=sig.label,
                                                    units=sig.units, title=rec.title(),
                                                    path=path)
@@ -697,7 +782,7 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                     output_fn(ln)
                 report.add(lines)
             elif opt == 6:
-                path = _ask_file(a, "CSV FILE", f"{slug}.csv")
+                path = _ask_file(a, "CSV FILE", f"{slug}.csv", check_output)
                 write_csv(rec, sig, path)
                 output_fn(f"  {sig.heading} written to {path}")
         sig = _ask_signal(a, rec)

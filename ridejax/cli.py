@@ -14,6 +14,7 @@ sweeps use every core); ``RIDEJAX_FAST_CPU_LOOPS=0`` keeps XLA's defaults.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import sys
@@ -127,8 +128,27 @@ def main(argv: list[str] | None = None, *, command_line: bool = False) -> int:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
+        if getattr(args, "json", False):  # the format asked for, even now
+            import json
+
+            print(json.dumps({"interrupted": True, "command": args.command,
+                              "message": "interrupted by the user; nothing was written"}))
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (``ridejax ... --json | head -c1``): stop quietly, as cat
+        # does; 141 = 128 + SIGPIPE, what a shell reports for cat there.
+        _quiet_stdout()
+        return 141
+    except OSError as e:
+        # The system refused a path (too long, a folder where a file was expected, no
+        # permission): bad input, named, not a bug.
+        if args.debug or e.filename is None:
+            raise
+        err = InputError(f"a usable path ({e.strerror or type(e).__name__})",
+                         file=os.fsdecode(e.filename))
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
     except Exception as e:
         # A bug, not bad input: one line for users; the traceback with --debug, and
         # always under pytest or RIDEJAX_DEBUG=1 so that tests see the real failure.
@@ -138,6 +158,43 @@ def main(argv: list[str] | None = None, *, command_line: bool = False) -> int:
         print(f"{prog}: internal error: {type(e).__name__}: {text} "
               "(run with --debug for details)", file=sys.stderr)
         return 1
+
+
+def _keep_interrupts() -> None:
+    """Make a Ctrl-C that lands in a garbage-collector callback count.
+
+    Python raises KeyboardInterrupt in whatever Python code runs when the signal arrives;
+    inside a ``gc`` callback (JAX registers one) the exception is printed as "Exception
+    ignored" and lost, and the command ran on to the end.  The unraisable hook sees it:
+    the interrupt is raised again 20 ms later (by a one-shot SIGALRM), in whatever code
+    runs then, which is ordinary code (or, rarely, another callback: then once more).
+    """
+    import signal
+
+    default = sys.unraisablehook
+
+    def again(signum, frame):
+        raise KeyboardInterrupt
+
+    def hook(unraisable):
+        if (unraisable.exc_type is not None and issubclass(unraisable.exc_type,
+                                                           KeyboardInterrupt)
+                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+            signal.signal(signal.SIGALRM, again)
+            signal.setitimer(signal.ITIMER_REAL, 0.02)
+            return
+        default(unraisable)
+
+    sys.unraisablehook = hook
+
+
+def _quiet_stdout() -> None:
+    """Point standard output at /dev/null, so the exit's flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def _one_line_warnings(prog: str):
@@ -159,8 +216,27 @@ def entry() -> None:
     """
     from .xla_options import _configure_command_line
 
-    _configure_command_line()  # before any computation: XLA reads its flags once
-    sys.exit(main(command_line=True))
+    _keep_interrupts()
+    try:
+        _configure_command_line()  # before any computation: XLA reads its flags once
+        status = main(command_line=True)
+    except KeyboardInterrupt:  # during start-up (importing jax), before main's handlers
+        words = [a for a in sys.argv[1:] if not a.startswith("-")][:1]
+        print(f"{' '.join(['ridejax', *words])}: interrupted", file=sys.stderr)
+        status = 130
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _quiet_stdout()
+        status = 141
+    if status == 130:
+        # An interrupted computation may still be running on XLA's own threads; the
+        # interpreter's teardown (freeing the runtime under them) then died by SIGSEGV in
+        # 4 of 6 tries.  Everything is said and flushed: leave without the teardown.
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        os._exit(130)
+    sys.exit(status)
 
 
 if __name__ == "__main__":

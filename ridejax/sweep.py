@@ -79,6 +79,7 @@ __all__ = [
     "grouped_chunk_size",
     "run_steps",
     "estimate",
+    "Progress",
     "grid_on_plan",
     "sweep",
     "parse_speeds",
@@ -599,6 +600,28 @@ def describe_estimate(e: dict, desc: str) -> str:
             "minute the first time, seconds once the compiled kernel is cached)")
 
 
+@dataclass(frozen=True)
+class Progress:
+    """What a sweep shows as it goes (``progress=`` of :func:`sweep` and the surfaces).
+
+    Attributes:
+        bar: print the estimate and a progress bar counting steps on stderr.
+        callback: called with ``(runs_done, runs_total)`` after each chunk, or None.
+    """
+
+    bar: bool = True
+    callback: Callable[[int, int], None] | None = None
+
+    @classmethod
+    def of(cls, progress) -> "Progress":
+        """From ``True`` / ``False`` / a callable / a Progress."""
+        if isinstance(progress, Progress):
+            return progress
+        if callable(progress):
+            return cls(bar=False, callback=progress)
+        return cls(bar=bool(progress))
+
+
 class _Progress:
     """A progress bar counting system-steps (tqdm.auto: a terminal or Jupyter), or nothing.
 
@@ -647,7 +670,8 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
     vi = np.tile(np.arange(n_s), n_t)
     ex0, us0 = plan.executed_steps, plan.useful_steps
     bar = None
-    if progress is True:
+    progress = Progress.of(progress)
+    if progress.bar:
         est = estimate(plan, ti, speeds_mph[vi] * MPH)
         print(describe_estimate(est, desc), file=sys.stderr, flush=True)
         bar = _Progress(est["executed_steps"], total, True, desc)
@@ -658,8 +682,8 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
             result.first_chunk_s = time.perf_counter() - t0
         if bar is not None:
             bar.to(plan.executed_steps - ex0, done)
-        if callable(progress):
-            progress(done, tot)
+        if progress.callback is not None:
+            progress.callback(done, tot)
 
     def reshape():
         for k, v in flat.items():
@@ -722,8 +746,9 @@ def sweep(
             whole grid.
         memory_mb: bound on one chunk's working memory, MB.
         progress: True for a one-line estimate (runs, steps, time) and a progress bar
-            counting steps on stderr (``tqdm.auto``: a terminal or a Jupyter widget), or a
-            callable ``(runs_done, runs_total)`` called after each chunk.
+            counting steps on stderr (``tqdm.auto``: a terminal or a Jupyter widget), a
+            callable ``(runs_done, runs_total)`` called after each chunk, or a
+            :class:`Progress` for both.
         devices: devices to shard over (default all).
 
     Returns:

@@ -106,11 +106,21 @@ MAX_EXTENT_FT = 100.0
 """Positions on the vehicle (wheels, driver, sprocket, hitch) and the wheel diameter
 beyond 100 ft from the CG are refused: no ground vehicle is that large."""
 
+MAX_POINT_RATE = 1e10
+"""Largest hitch or sprocket spring rate (lb/ft) or hitch damping (lb-s/ft) accepted:
+8e8 lb/in, far past any real one.  Above it the fastest mode is so fast that its
+eigenvector is rounding noise and would blame an innocent mass: the rate is named."""
+
 MAX_TERRAIN_FT = 1.0e6
 """A terrain longer than this (ft, 190 miles) is refused: a DISINC or NTER slip."""
 
 MAX_ROAD_POINTS = 50_000_000
 """A bridged profile of more points than this (400 MB) is refused (spacing vs DIAM)."""
+
+MAX_BRIDGE_PAIRS = 200_000_000
+"""Tire bridging compares each point of the bridged profile with every profile point under
+the wheel: more pairs than this (a DISINC of 1e-7 ft puts 3e7 points under a 32-in wheel;
+minutes, then gigabytes) is refused, naming DISINC."""
 
 MAX_DROP_FT = 10.0
 """A terrain that falls more than this (ft) within a wheel radius is refused: a cliff."""
@@ -393,6 +403,10 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
     for name, val in scalars:
         if not math.isfinite(_f(val)):
             raise err("a finite number", name, _f(val))
+    for name, val in scalars:
+        if name in ("SRHT", "DRHT", "SPRK") and abs(_f(val)) > MAX_POINT_RATE:
+            raise err(f"a rate within {MAX_POINT_RATE:g} lb/ft or lb-s/ft (no hitch or "
+                      "sprocket is that stiff: a unit slip?)", name, _f(val))
     lengths = {"L", "XC", "YC", "LK", "LWB", "SPROC", "CGHT", "SPRCL"}
     for name, val in scalars + [("DIAM", v.tire_diameter)]:
         if name.split("(")[0] in lengths | {"DIAM"} and abs(_f(val)) > MAX_EXTENT_FT:
@@ -773,6 +787,13 @@ def validate_terrain(terrain: Terrain, *, vehicle: Vehicle | None = None,
                     f"a wheel diameter the bridging can follow on this profile: at DISINC = "
                     f"{dx:g} ft the bridged profile would have {points:.3g} points (limit "
                     f"{MAX_ROAD_POINTS:.3g})", file=file, field="DIAM", value=d * 12.0)
+            under = math.ceil(d / dx) + 1
+            if under * points > MAX_BRIDGE_PAIRS:
+                raise InputError(
+                    f"a spacing the tire bridging can follow: at DISINC = {dx:g} ft, "
+                    f"{under:.3g} profile points lie under the {d * 12:g}-in wheel, "
+                    f"{under * points:.3g} comparisons (limit {MAX_BRIDGE_PAIRS:.3g})",
+                    file=file, field="DISINC", value=dx)
         window = 0.5 * d if d > 0 else 1.0
         k, rise = _max_rise(z, dx, window)
         if rise > window:

@@ -672,7 +672,7 @@ def test_atomic_writers_refuse_read_only_and_missing_folders(tmp_path):
     assert p.read_text() == "keep"
     with pytest.raises(InputError, match="output folder"):
         _io.atomic_write_text(tmp_path / "no" / "such.txt", "x")
-    with pytest.raises(InputError, match="not one of the run's inputs"):
+    with pytest.raises(InputError, match="not one of the command's inputs"):
         _io.refuse_overwrite(p, tmp_path / "other", p)
     _io.refuse_overwrite(tmp_path / "new.npz", p)
 
@@ -718,7 +718,7 @@ def test_inputs_are_never_written(tmp_path, capsys):
     read_terrain(ter)
     # an output named after an input is refused, and the input survives
     assert cli.main(["ride", str(veh), str(ter), "--out", str(veh)]) == 2
-    assert "read-only" in capsys.readouterr().err
+    assert "not one of the command's inputs" in capsys.readouterr().err
     with pytest.raises(InputError):
         write_vehicle(read_vehicle(veh), veh)
     after = {p: (_sha(p), p.stat().st_mtime_ns) for p in (veh, ter)}

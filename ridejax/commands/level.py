@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
+
+from ._shared import guard, vehicle_file
 
 HELP = ("zero-pitch leveling: shift the spring curves so the vehicle sits level with the "
         "travel asked")
@@ -18,7 +21,8 @@ def add_parser(sub):
                    "one per wheel, front to rear (asked for when omitted)")
     p.add_argument("-o", "--out", default="VEHLEV.veh",
                    help="leveled vehicle file (default VEHLEV.veh, the report's name)")
-    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing file (never the input vehicle)")
     return p
 
 
@@ -30,6 +34,8 @@ def _parse_travel(text: str, n: int):
         vals = [float(s) for s in parts]
     except ValueError:
         raise InputError("numbers in inches, e.g. 5,4", field="--travel", value=text) from None
+    if not all(math.isfinite(v) and v > 0 for v in vals):
+        raise InputError("finite travels > 0 (inches)", field="--travel", value=text)
     if len(vals) not in (1, n):
         raise InputError(f"1 or {n} travels (inches)", field="--travel", value=text)
     return vals
@@ -38,15 +44,13 @@ def _parse_travel(text: str, n: int):
 def run(args) -> int:
     from ..bcret import DialogueEnded, _Asker
     from ..cards import write_vehicle
-    from ..errors import InputError
     from ..leveling import level_vehicle, static_state
-    from ..run import load_vehicle
     from ..units import INCH
+    from ._shared import load_vehicle
     from .create import _input_echoing
 
     out = Path(args.out)
-    if out.exists() and not args.force:
-        raise InputError("a file that does not exist yet (--force overwrites it)", file=str(out))
+    guard(args, {"--out": out}, [vehicle_file(args.vehicle)], stdin=args.travel is None)
     vehicle = load_vehicle(args.vehicle)
     before = static_state(vehicle)
     n = vehicle.n_wheels

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+from ._shared import add_force, guard, vehicle_file
+
 HELP = "BWHEELS: the driver's peak g over a semicircular obstacle at increasing speeds"
 
 DESCRIPTION = """\
@@ -44,6 +46,7 @@ def add_parser(sub):
     p.add_argument("--dt", type=float, default=None,
                    help="step, s (default: chosen as for ride, 0.001 for ordinary vehicles)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    add_force(p, "the --out record file")
     return p
 
 
@@ -67,16 +70,31 @@ def _speeds(args):
 def run(args) -> int:
     import numpy as np
 
-    from ..run import load_vehicle, ride, save_record
+    from ..run import ride, save_record
     from ..speed_limit import REACHED, bwheels, obstacle_terrain, refine_crossings
     from ..sweep import Plan
 
-    vehicle = load_vehicle(args.vehicle)
+    from ._shared import load_vehicle, number, run_steps
+
     v0, dv, v1 = _speeds(args)
+    number(args.height, "--height", "an obstacle height (inches)", high=120.0)
+    number(args.limit_g, "--limit-g", "a peak limit (g)")
+    number(args.dt, "--dt", "a step (s)")
+    number(v0, "--initial" if args.initial is not None else "--speeds", "a speed (mph)")
+    if v1 != 0.0:
+        number(dv, "--delta" if args.delta is not None else "--speeds",
+               "a speed increment (mph)")
+        number(v1, "--final" if args.final is not None else "--speeds", "a speed (mph)",
+               low=v0, low_ok=True)
+    path = (args.out or "obstacle.npz") if v1 == 0.0 else None
+    guard(args, {"--out": path}, [vehicle_file(args.vehicle)])
+    vehicle = load_vehicle(args.vehicle)
+    top = v0 if v1 == 0.0 else min(v1, v0 + 9 * dv)  # BWHEELS runs at most ten speeds
+    for v in (v0, top):
+        run_steps(vehicle, obstacle_terrain(args.height), v, args.dt, "--speeds")
     if v1 == 0.0:
         terrain = obstacle_terrain(args.height)
         result = ride(vehicle, terrain, v0, dt=args.dt)  # dt None: ride() chooses
-        path = args.out or "obstacle.npz"
         save_record(result, path)
         if args.json:
             out = result.summary()

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import glob
 import json
 import sys
-from pathlib import Path
+
+from ._shared import add_force, guard, terrain_files, vehicle_file
 
 HELP = "ride-limiting speeds: absorbed power on a speed x terrain grid (6 W), peak g " \
        "over obstacles (2.5 g)"
@@ -65,40 +65,49 @@ def add_parser(sub):
     p.add_argument("--no-progress", action="store_true",
                    help="no estimate or progress bar on stderr (they are shown only when "
                         "stderr is a terminal)")
+    add_force(p, "the --out and --plot files")
     return p
 
 
-def resolve_terrains(specs) -> list:
+def resolve_terrains(specs, vehicle=None) -> list:
     """Terrains from names, files, folders (every .ter in it) or globs, in order.
 
     A catalog subfolder name (``random``) stands for that folder of the shipped set.
+    Each is checked (with ``vehicle`` if given), errors naming its file.
     Raises InputError naming the argument that matched nothing.
     """
-    from ..cards import read_terrain
     from ..errors import InputError
-    from ..terrain import catalog_dir, load_terrain
+    from ._shared import load_terrain
+
+    def read_terrain(f):
+        return load_terrain(f, vehicle)
 
     out = []
     for spec in specs:
         s = str(spec)
-        p = Path(s)
+        files = terrain_files(s)
         if any(c in s for c in "*?["):
-            files = sorted(f for f in glob.glob(s) if f.lower().endswith(".ter"))
             if not files:
                 raise InputError("a glob matching terrain files (.ter)", field="--terrain",
                                  value=s)
             out += [read_terrain(f) for f in files]
-        elif p.is_dir() or (not p.exists() and (catalog_dir() / s).is_dir()):
-            folder = p if p.is_dir() else catalog_dir() / s
-            files = sorted(f for f in folder.iterdir()
-                           if f.is_file() and f.suffix.lower() == ".ter")
+        elif _is_folder(s):
             if not files:
                 raise InputError("a folder holding terrain files (.ter)", field="--terrain",
                                  value=s)
             out += [read_terrain(f) for f in files]
         else:
-            out.append(load_terrain(s))
+            out.append(load_terrain(s, vehicle))
     return out
+
+
+def _is_folder(s: str) -> bool:
+    from pathlib import Path
+
+    from ..terrain import catalog_dir
+
+    p = Path(s)
+    return p.is_dir() or (not p.exists() and (catalog_dir() / s).is_dir())
 
 
 def _heights(text):
@@ -109,8 +118,9 @@ def _heights(text):
     except ValueError:
         raise InputError("heights in inches, comma-separated", field="--obstacle-heights",
                          value=text) from None
-    if not h or any(not (x > 0) for x in h):
-        raise InputError("positive heights (inches)", field="--obstacle-heights", value=text)
+    if not h or any(not (0 < x <= 120) for x in h):
+        raise InputError("finite heights > 0 and <= 120 (inches)", field="--obstacle-heights",
+                         value=text)
     return h
 
 
@@ -190,11 +200,24 @@ def run(args) -> int:
 
     from ..cards import atomic_write_text
     from ..errors import InputError
-    from ..run import load_vehicle
+    from ._shared import load_vehicle
     from ..speed_limit import bad_runs, obstacle_surface, speed_limit_surface
-    from ..sweep import SweepInterrupted, parse_speeds
+    from ..sweep import SweepInterrupted
+
+    from ._shared import number, run_steps
+    from ._shared import speeds as parse_speeds
 
     t0 = time.perf_counter()
+    number(args.power_limit, "--power-limit", "an absorbed-power limit (W)")
+    number(args.limit_g, "--limit-g", "an obstacle peak limit (g)")
+    number(args.xtol, "--xtol", "a refinement tolerance (mph)", high=10.0)
+    number(args.memory_mb, "--memory-mb", "a memory bound (MB)")
+    number(args.chunk_size, "--chunk-size", "runs per compiled call", low=1, low_ok=True,
+           integer=True)
+    number(args.dt, "--dt", "a step (s)")
+    specs = [] if args.no_terrains else (args.terrain or ["random"])
+    guard(args, {"--out": args.out, "--plot": args.plot},
+          [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))])
     vehicle = load_vehicle(args.vehicle)
     dt = args.dt
     speeds = parse_speeds(args.speeds, "--speeds")
@@ -203,10 +226,29 @@ def run(args) -> int:
                if args.obstacle_speeds else speeds)
     if args.no_terrains and heights is None:
         raise InputError("--obstacle-heights with --no-terrains", field="--no-terrains")
-    terrains = None if args.no_terrains else resolve_terrains(args.terrain or ["random"])
+    terrains = None if args.no_terrains else resolve_terrains(args.terrain or ["random"], vehicle)
+    for t in terrains or []:
+        for v in (speeds.min(), speeds.max()):
+            run_steps(vehicle, t, float(v), dt, "--speeds", where=t.name or t.label)
+    if heights is not None:
+        from ..speed_limit import obstacle_terrain
+
+        for h in heights:
+            for v in (ospeeds.min(), ospeeds.max()):
+                run_steps(vehicle, obstacle_terrain(h), float(v), dt, "--obstacle-speeds"
+                          if args.obstacle_speeds else "--speeds", where=f"the {h:g}-in obstacle")
+    # Where the run is, for an honest message on Ctrl-C: setting up a grid (bridging,
+    # validation, before its first chunk), running it, or refining its crossings.
+    phase = {"what": "terrain", "stage": "setup"}
+
+    def on_chunk(done, total):
+        phase["stage"] = "refine" if done >= total else "grid"
+
+    from ..sweep import Progress
+
+    progress = Progress(bar=not args.no_progress and sys.stderr.isatty(), callback=on_chunk)
     common = dict(refine=not args.no_refine, xtol_mph=args.xtol, dt=dt,
-                  chunk_size=args.chunk_size, memory_mb=args.memory_mb,
-                  progress=not args.no_progress and sys.stderr.isatty())
+                  chunk_size=args.chunk_size, memory_mb=args.memory_mb, progress=progress)
 
     ter = obs = None
     try:
@@ -214,23 +256,52 @@ def run(args) -> int:
             ter = speed_limit_surface(vehicle, terrains, speeds, limit_w=args.power_limit,
                                       **common)
         if heights is not None:
+            phase.update(what="obstacle", stage="setup")
             obs = obstacle_surface(vehicle, heights, ospeeds, limit_g=args.limit_g,
                                    lowpass=args.lowpass, **common)
     except SweepInterrupted as e:
+        if "bar" in bar:
+            bar.pop("bar").close()
         g = e.partial
-        done = int(np.isfinite(next(iter(g.values.values()))).sum()) if g.values else 0
-        names = g.names
-        print(_grid_table(g, "absorbed_power_w" if ter is None and terrains is not None
-                          else ("peak_g_30hz" if args.lowpass else "peak_g"),
-                          "INTERRUPTED: the runs finished so far", names,
-                          [f"{x:.2f}IN" for x in g.rms_in]))
-        print(f"ridejax surface: interrupted after {g.chunks_done} of {g.chunks_total} "
-              f"chunks ({done} of {len(names) * g.speeds_mph.size} runs); the table above "
-              "is all that was kept; nothing was written", file=sys.stderr)
+        metric = ("absorbed_power_w" if phase["what"] == "terrain"
+                  else ("peak_g_30hz" if args.lowpass else "peak_g"))
+        vals = np.asarray(g.values.get(metric, np.full((len(g.names), g.speeds_mph.size),
+                                                       np.nan)))
+        done = int(np.isfinite(vals).sum())
+        runs = len(g.names) * g.speeds_mph.size
+        note = (f"interrupted in the {phase['what']} grid after {g.chunks_done} of "
+                f"{g.chunks_total} chunks ({done} of {runs} runs)")
+        if args.json:
+            print(json.dumps({
+                "interrupted": True, "message": note + "; nothing was written",
+                "vehicle": vehicle.name, "grid": phase["what"], "metric": metric,
+                "chunks_done": g.chunks_done, "chunks_total": g.chunks_total,
+                "speeds_mph": [float(v) for v in g.speeds_mph], "names": list(g.names),
+                "values": [[float(x) if np.isfinite(x) else None for x in row]
+                           for row in vals],
+            }, indent=2))
+        else:
+            col_sub = ([f"{x:.2f}IN" for x in g.rms_in] if phase["what"] == "terrain"
+                       else ["" for _ in g.names])
+            print(_grid_table(g, metric, "INTERRUPTED: the runs finished so far", g.names,
+                              col_sub))
+        print(f"ridejax surface: {note}; the {'JSON' if args.json else 'table'} above is "
+              "all that was kept; nothing was written", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
-        print("ridejax surface: interrupted while refining the limiting speeds (the grid was "
-              "finished but is not printed); nothing was written", file=sys.stderr)
+        if "bar" in bar:
+            bar.pop("bar").close()
+        if phase["stage"] == "refine":
+            note = (f"interrupted while refining the {phase['what']} limiting speeds (the "
+                    "grid was finished but is not printed)")
+        else:
+            note = (f"interrupted while setting up the {phase['what']} grid (before its "
+                    "first chunk finished)")
+        if args.json:
+            print(json.dumps({"interrupted": True, "message": note + "; nothing was written",
+                              "vehicle": vehicle.name, "grid": phase["what"],
+                              "stage": phase["stage"]}, indent=2))
+        print(f"ridejax surface: {note}; nothing was written", file=sys.stderr)
         return 130
 
     # Diverged runs were left out of the limiting speeds (speed_limit marks the rows

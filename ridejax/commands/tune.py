@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
+
+from ._shared import add_force, guard, terrain_files, vehicle_file
 
 HELP = ("tune spring and/or damper curves for minimum mean absorbed power over terrains "
         "and speeds; write the tuned classic vehicle file")
@@ -28,6 +31,7 @@ def add_parser(sub):
     p.add_argument("--out", required=True, help="the tuned vehicle file to write")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_force(p, "the --out vehicle file")
     return p
 
 
@@ -39,7 +43,7 @@ def _speeds(text: str) -> list[float]:
     except ValueError:
         raise InputError("comma-separated speeds in mph, e.g. 10,15,20", field="--speeds",
                          value=text) from None
-    if not out or not all(v > 0 for v in out):
+    if not out or not all(math.isfinite(v) and v > 0 for v in out):
         raise InputError("positive speeds (mph)", field="--speeds", value=text)
     return out
 
@@ -48,12 +52,20 @@ def run(args) -> int:
     from ..cards import read_vehicle, write_vehicle
     from ..design import DesignSpace
     from ..errors import InputError
-    from ..run import load_terrain, load_vehicle
     from ..tune import tune
+    from ._shared import load_terrain, load_vehicle, number, run_steps
 
-    vehicle = load_vehicle(args.vehicle)
-    terrains = [load_terrain(t) for t in args.terrain]
+    guard(args, {"--out": args.out},
+          [vehicle_file(args.vehicle), *(f for t in args.terrain for f in terrain_files(t))])
     speeds = _speeds(args.speeds)
+    number(args.steps, "--steps", "optimizer steps", low=1, low_ok=True, high=100_000,
+           integer=True)
+    number(args.learning_rate, "--learning-rate", "an Adam step (typical changes)")
+    vehicle = load_vehicle(args.vehicle)
+    terrains = [load_terrain(t, vehicle) for t in args.terrain]
+    for spec, t in zip(args.terrain, terrains, strict=True):
+        for v in (min(speeds), max(speeds)):
+            run_steps(vehicle, t, v, None, "--speeds", where=str(spec))
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
     if not vary or not set(vary) <= {"damper", "spring"}:
         raise InputError("damper and/or spring", field="--vary", value=args.vary)

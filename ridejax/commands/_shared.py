@@ -1,0 +1,224 @@
+"""What every subcommand shares: the output rule, and which files its inputs are.
+
+Every command calls :func:`guard` at the top of its ``run(args)``, before it reads or
+computes anything, with the files it will read and the files it will write
+(:func:`ridejax._io.check_outputs`): an output that is one of the inputs (after links),
+two outputs that are one file, or an existing output without ``--force`` is refused
+naming the option and the file, so a mistyped path never costs the user data or a
+run's time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["add_force", "guard", "vehicle_file", "terrain_files"]
+
+
+def add_force(p, what: str = "output files") -> None:
+    """The ``--force`` option every writing command has."""
+    p.add_argument("--force", action="store_true",
+                   help=f"replace existing {what} (never an input of the command)")
+
+
+def vehicle_file(spec) -> Path | None:
+    """The file a vehicle argument reads: the path given, or the built-in's shipped file."""
+    if spec is None:
+        return None
+    from ..cards import builtin_vehicle_path, builtin_vehicles
+
+    p = Path(str(spec))
+    try:
+        if p.exists():
+            return p
+    except OSError:
+        return None
+    key = str(spec).lower().removesuffix(".veh")
+    return builtin_vehicle_path(key) if key in builtin_vehicles() else None
+
+
+def terrain_files(spec) -> list[Path]:
+    """The files a terrain argument reads: a file, a catalog name, a folder or a glob."""
+    import glob
+
+    from ..terrain import _catalog_files, catalog_dir
+
+    s = str(spec)
+    p = Path(s)
+    try:
+        if any(c in s for c in "*?["):
+            return [Path(f) for f in sorted(glob.glob(s)) if f.lower().endswith(".ter")]
+        if p.is_file():
+            return [p]
+        folder = p if p.is_dir() else catalog_dir() / s
+        if folder.is_dir():
+            return sorted(f for f in folder.iterdir()
+                          if f.is_file() and f.suffix.lower() == ".ter")
+    except OSError:
+        return []
+    stem = p.name[:-4] if p.name.lower().endswith(".ter") else p.name
+    f = _catalog_files().get(stem.upper())
+    return [f] if f is not None and p.parent == Path(".") else []
+
+
+def guard(args, outputs: dict, inputs=(), *, append=(), stdin: bool = False) -> None:
+    """Apply the output rule (:func:`ridejax._io.check_outputs`) with ``args.force``."""
+    from .._io import check_outputs
+
+    check_outputs(outputs, list(inputs), force=bool(getattr(args, "force", False)),
+                  append=append, stdin=stdin)
+
+
+def located(e, file) -> Exception:
+    """``e`` (an InputError) with ``file``, and the card where the field has one, filled in."""
+    from ..cards import field_location
+
+    if file is None or (e.file is not None and e.file != str(file)):
+        return e
+    card, cols = (e.card, e.columns) if e.card is not None else field_location(file, e.field)
+    return e.located(file=str(file), card=card, columns=cols)
+
+
+def load_vehicle(spec):
+    """The vehicle of a command line, checked physically, every error naming its file.
+
+    The checks (:func:`ridejax.validate.validate_vehicle`) run here, at the boundary where
+    the file is read, so that an error names the file and card whichever check raises it;
+    their warnings are left to the run, which checks again (in a few ms) and says them once.
+    """
+    from ..run import load_vehicle as _load
+
+    file = vehicle_file(spec)
+    vehicle = _load(spec)
+    check_vehicle(vehicle, file)
+    return vehicle
+
+
+def check_vehicle(vehicle, file):
+    """:func:`ridejax.validate.validate_vehicle`, silent, every error naming ``file``."""
+    import warnings
+
+    from .. import validate
+    from ..errors import InputError
+
+    label = None if file is None else str(file)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return validate.validate_vehicle(vehicle, file=label)
+    except InputError as e:
+        raise located(e, label) from None
+
+
+def check_terrain(terrain, file, vehicle=None) -> None:
+    """:func:`ridejax.validate.validate_terrain` (with the vehicle), naming ``file``."""
+    import warnings
+
+    from .. import validate
+    from ..errors import InputError
+
+    label = None if file is None else str(file)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            validate.validate_terrain(terrain, vehicle=vehicle, file=label)
+    except InputError as e:
+        raise located(e, label) from None
+
+
+def load_terrain(spec, vehicle=None):
+    """The terrain of a command line, checked (with the vehicle), errors naming its file."""
+    from ..run import load_terrain as _load
+
+    files = terrain_files(spec)
+    terrain = _load(spec)
+    check_terrain(terrain, files[0] if len(files) == 1 else None, vehicle)
+    return terrain
+
+
+# -- numeric options and sizes, checked before anything is allocated -------------------
+
+MIN_RUN_STEPS = 10
+"""A run shorter than this many steps is refused: its metrics would mean nothing (a speed
+of 1e6 mph crosses the course in less than one step)."""
+
+MAX_RUN_STEPS = 10_000_000
+"""A run longer than this many steps (10 000 s at 1 ms, about 2 GB of per-step arrays for
+a jeep when signals are kept) is refused, naming the option and the speed."""
+
+MAX_SPEEDS = 10_000
+"""At most this many speeds in a speed list (``--speeds 1:1e-9:2`` would be 1e9)."""
+
+
+def number(value, option: str, what: str, *, low: float = 0.0, low_ok: bool = False,
+           high: float = float("inf"), integer: bool = False):
+    """``value`` checked finite and in range (``> low``, or ``>= low`` with ``low_ok``;
+    ``<= high``), else an InputError naming the option, the value and what was expected."""
+    import math
+
+    from ..errors import InputError
+
+    if value is None:
+        return None
+    above = f">= {low:g}" if low_ok else f"> {low:g}"
+    rng = above + ("" if math.isinf(high) else f" and <= {high:g}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: a number {rng}", field=option, value=value) from None
+    if not (math.isfinite(v) and (v >= low if low_ok else v > low) and v <= high):
+        raise InputError(f"{what}: a finite number {rng}", field=option, value=value)
+    if integer and v != int(v):
+        raise InputError(f"{what}: a whole number {rng}", field=option, value=value)
+    return int(v) if integer else v
+
+
+def speeds(text: str, option: str = "--speeds"):
+    """:func:`ridejax.sweep.parse_speeds` after counting: at most :data:`MAX_SPEEDS`."""
+    import math
+
+    from ..errors import InputError
+    from ..sweep import parse_speeds
+
+    s = str(text).strip()
+    if ":" in s:
+        try:
+            a, d, b = (float(p) for p in s.split(":"))
+        except ValueError:
+            a = d = b = None
+        if a is not None and all(math.isfinite(x) for x in (a, d, b)) and d > 0 and b >= a:
+            n = math.floor((b - a) / d + 1e-9) + 1
+            if n > MAX_SPEEDS:
+                raise InputError(f"at most {MAX_SPEEDS} speeds (START:STEP:STOP gives {n:.3g})",
+                                 field=option, value=s)
+    elif s.count(",") >= MAX_SPEEDS:
+        raise InputError(f"at most {MAX_SPEEDS} speeds", field=option, value=s)
+    return parse_speeds(s, option)
+
+
+def run_steps(vehicle, terrain, speed_mph: float, dt, option: str, *,
+              where: str = "") -> int:
+    """Steps of one run, refused outside [:data:`MIN_RUN_STEPS`, :data:`MAX_RUN_STEPS`].
+
+    ``dt`` None: the default 1 ms (the step the run picks is never larger, so the count is
+    a lower bound for the long-run check and exact for ordinary vehicles).
+    """
+    import math
+
+    from ..errors import InputError
+    from ..integrate import DEFAULT_DT, run_length
+    from ..units import MPH
+
+    step = DEFAULT_DT if dt is None else float(dt)
+    t = float(run_length(vehicle, terrain, float(speed_mph) * MPH))
+    n = math.floor(t / step + 1e-9) + 1 if math.isfinite(t) else math.inf
+    on = f" over {where}" if where else ""
+    if n < MIN_RUN_STEPS:
+        raise InputError(f"a speed at which the run{on} lasts at least {MIN_RUN_STEPS} steps "
+                         f"of {step:g} s: at {speed_mph:g} mph it lasts {t:.3g} s "
+                         f"({n} step{'s' if n != 1 else ''})", field=option, value=speed_mph)
+    if n > MAX_RUN_STEPS:
+        raise InputError(f"a speed at which the run{on} fits: at {speed_mph:g} mph it needs "
+                         f"{n:.3g} steps of {step:g} s ({t:.3g} s simulated); the limit is "
+                         f"{MAX_RUN_STEPS:.3g} steps", field=option, value=speed_mph)
+    return n
