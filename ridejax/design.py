@@ -24,7 +24,14 @@ result is named instead of carried on.
 
 Elements are selected per element, not per leaf, so that e.g. a damper's ``(0, 0)``
 knot can be held while its other knots move (a damper that pushed at zero rate would
-shift the static ride height).
+shift the static ride height, and validation refuses it).  By default a space leaves
+out what validation pins (:func:`design_mask`'s ``fix_origin``: the damper's and the
+tire's value at 0), and :meth:`DesignSpace.limits` gives the range each variable may
+take alone under validation's curve rules (knots stay ordered, damper forces resist
+the motion, end slopes stay >= 0 where required), within which
+:meth:`DesignSpace.typical_change` stays: a typical change of any variable, in the
+direction :meth:`DesignSpace.typical_step` gives, is a vehicle that validates (unless
+it moves the static state off its curve, which no per-variable range can promise).
 
 Examples:
     >>> import ridejax
@@ -221,6 +228,33 @@ def _curve_of(vehicle: Vehicle, wheel: int, kind: str):
     return getattr(w, kind)
 
 
+def _pinned(c) -> set:
+    """The ``(part, index)`` elements of a curve that set its value at 0.
+
+    Validation requires a damper (suspension or tire) to exert no force at zero rate
+    and a tire spring none at zero deflection: ``f(0) = 0`` is an equality, so whatever
+    sets ``f(0)`` is held.  With a knot at 0, that knot's abscissa and force; with 0
+    inside a segment, the two knots that bound it; with 0 outside the knots, the end
+    knot and the end slope; for a single line (``x[0]``, ``y[0]``, slope), ``y[0]``
+    when ``x[0] = 0`` (else ``y[0]`` and the slope).  Every other element of the curve
+    leaves ``f(0)`` alone.
+    """
+    xs = np.asarray(c.x, float)
+    if c.n_segments == 1:
+        return {("y", 0)} if xs[0] == 0.0 else {("y", 0), ("slope_lo", None)}
+    at = np.flatnonzero(xs == 0.0)
+    if at.size:
+        k = int(at[0])
+        return {("x", k), ("y", k)}
+    if 0.0 < xs[0]:
+        return {("x", 0), ("y", 0), ("slope_lo", None)}
+    if 0.0 > xs[-1]:
+        k = xs.size - 1
+        return {("x", k), ("y", k), ("slope_hi", None)}
+    k = int(np.searchsorted(xs, 0.0)) - 1
+    return {("x", k), ("y", k), ("x", k + 1), ("y", k + 1)}
+
+
 def _element_selected(d: dict, vehicle: Vehicle, vary: set, wheels, parts, fix_origin) -> bool:
     if d["kind"] not in vary:
         return False
@@ -231,14 +265,12 @@ def _element_selected(d: dict, vehicle: Vehicle, vary: set, wheels, parts, fix_o
     if d["part"] not in parts:
         return False
     c = _curve_of(vehicle, d["wheel"], d["curve"])
-    if c.n_segments == 1:
+    if c.n_segments == 1 and d["part"] not in ("y", "slope_lo"):
         # A single line is (x[0], y[0], slope_lo): moving x[0] duplicates moving y[0],
         # and slope_hi is not used.
-        return d["part"] in ("y", "slope_lo")
-    if d["curve"] in fix_origin and d["part"] in ("x", "y"):
-        k = d["index"]
-        if float(np.asarray(c.x)[k]) == 0.0 and float(np.asarray(c.y)[k]) == 0.0:
-            return False
+        return False
+    if d["curve"] in fix_origin and (d["part"], d["index"]) in _pinned(c):
+        return False
     return True
 
 
@@ -259,9 +291,13 @@ def design_mask(
         parts: curve parts that vary: ``"x"`` (knot abscissae: deflection, ft, or rate,
             ft/s), ``"y"`` (knot forces, lb), ``"slope_lo"``, ``"slope_hi"`` (the
             initial and final slopes, lb/ft or lb-s/ft).
-        fix_origin: curve kinds whose knot at exactly ``(0, 0)`` is held fixed: a damper
-            exerts no force at zero rate, a tire none at zero deflection.  Pass ``()``
-            to free them (the sensitivity command does, to report every breakpoint).
+        fix_origin: curve kinds whose value at 0 is held: a damper (and a tire damper)
+            exerts no force at zero rate, a tire none at zero deflection, which
+            :func:`~ridejax.validate.validate_vehicle` requires.  The elements that set
+            that value are left out (the knot at 0, or the two knots either side of
+            it; see :func:`_pinned`), so that every variable of the space can move
+            in a vehicle that validates.  Pass ``()`` to free them (derivative checks
+            that want every number of the curve do).
 
     Returns:
         A pytree with the vehicle's structure whose array leaves are NumPy bool arrays
@@ -446,15 +482,20 @@ class DesignSpace:
 
         The rule (used to rank sensitivities and to scale the optimizer's steps):
 
-        * a knot abscissa: 1 in for a deflection curve, 1 in/s for a rate curve;
+        * a knot abscissa: 1 in for a deflection curve, 1 in/s for a rate curve, or
+          half the distance to the nearest neighbouring knot if that is less (so that
+          the knots stay ordered after a typical change either way);
         * a knot force: 10 % of the curve's largest ``|force|`` at its knots;
         * an initial or final slope: 10 % of the curve's largest ``|segment slope|``;
         * any other number: 10 % of its value, or 1 in if it is a zero position.
 
         A change of the value by 10 % is meaningless for numbers that are zero (the
         damper's knot at zero rate, a flat final slope), hence the curve-wide scales.
+        Where :meth:`limits` leave less room than that on both sides, half the range.
         """
         out = np.empty(self.size)
+        p = np.asarray(self.vector(vehicle), float)
+        lo, hi = self.limits(vehicle)
         for j, v in enumerate(self.variables):
             if v.curve is not None:
                 c = _curve_of(vehicle, v.wheel, v.curve)
@@ -467,11 +508,93 @@ class DesignSpace:
                     out[j] = TYPICAL_FRACTION * float(
                         np.max(np.abs(np.asarray(c.segment_slopes))))
             else:
-                value = float(np.asarray(self.vector(vehicle))[j])
-                out[j] = TYPICAL_FRACTION * abs(value)
+                out[j] = TYPICAL_FRACTION * abs(float(p[j]))
             if not out[j] > 0:
                 out[j] = INCH if v.unit == "ft" else 1.0
+            room = max(hi[j] - p[j], p[j] - lo[j])
+            if v.part == "x" and v.curve is not None:
+                room = min(hi[j] - p[j], p[j] - lo[j])  # both ways: stay ordered
+            if out[j] >= room:
+                out[j] = 0.5 * room
         return out
+
+    def limits(self, vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
+        """The range each variable may take alone (the others as in ``vehicle``) under
+        :func:`~ridejax.validate.validate_vehicle`'s rules on curves and numbers (eager).
+
+        * a knot abscissa: strictly between its neighbours (knots stay increasing);
+        * a knot force of a damper (suspension or tire): the sign of its rate, so the
+          force resists the motion (>= 0 at a positive rate, <= 0 at a negative one;
+          a one-way damper's rebound knots are free); of a tire spring: >= 0 at a
+          positive deflection;
+        * a final slope of any curve, and a two-way damper's initial slope: >= 0;
+        * a weight or an inertia: > 0; a wheel position: between its neighbours, the
+          front wheel ahead of the CG, the rear one behind it.
+
+        The static state (a rising spring at the static deflection, a stable
+        equilibrium) is not a per-variable range: a design that moves it off its curve
+        is refused by validation all the same.
+
+        Returns:
+            ``(lo, hi)``, ``(n,)`` each, the space's units (``-inf``/``inf`` for none).
+            A knot must stay strictly inside; the other bounds may be reached.
+        """
+        lo = np.full(self.size, -np.inf)
+        hi = np.full(self.size, np.inf)
+        xw = np.asarray(vehicle.wheel_x, float)
+        for j, v in enumerate(self.variables):
+            if v.curve is not None:
+                c = _curve_of(vehicle, v.wheel, v.curve)
+                xs = np.asarray(c.x, float)
+                damper = v.curve in ("damper", "tire_damper")
+                one_way = (v.curve == "damper"
+                           and not vehicle.wheels[v.wheel].damper.two_way)
+                if v.part == "x":
+                    if v.index > 0:
+                        lo[j] = xs[v.index - 1]
+                    if v.index < xs.size - 1:
+                        hi[j] = xs[v.index + 1]
+                elif v.part == "y":
+                    r = xs[v.index]
+                    if (damper or v.curve == "tire_spring") and r > 0:
+                        lo[j] = 0.0
+                    elif damper and r < 0 and not one_way:
+                        hi[j] = 0.0
+                elif v.part == "slope_hi" or (v.part == "slope_lo" and damper
+                                              and not one_way):
+                    lo[j] = 0.0
+            elif v.part in ("weight", "sprung_weight", "pitch_inertia", "inertia"):
+                lo[j] = 0.0
+            elif v.kind == "wheel_position":
+                i = v.wheel
+                hi[j] = xw[i - 1] if i > 0 else np.inf
+                lo[j] = xw[i + 1] if i < xw.size - 1 else -np.inf
+                if i == 0:
+                    lo[j] = max(lo[j], 0.0)
+                if i == xw.size - 1:
+                    hi[j] = min(hi[j], 0.0)
+        return lo, hi
+
+    def typical_step(self, vehicle: Vehicle) -> np.ndarray:
+        """A typical change of each variable with a sign that stays inside
+        :meth:`limits`: ``+typical_change`` where that is allowed, else minus it
+        (``(n,)``, eager).  E.g. a damper's final slope of 0 can only grow."""
+        p = np.asarray(self.vector(vehicle), float)
+        typ = self.typical_change(vehicle)
+        lo, hi = self.limits(vehicle)
+        return np.where(p + typ <= hi, typ, -typ)
+
+    def directions(self, vehicle: Vehicle) -> tuple[str, ...]:
+        """Per variable, the ways a typical change can go inside :meth:`limits`:
+        ``"both"``, ``"increase"`` or ``"decrease"`` (a variable on a bound: its
+        derivative is one-sided for a real design)."""
+        p = np.asarray(self.vector(vehicle), float)
+        typ = self.typical_change(vehicle)
+        lo, hi = self.limits(vehicle)
+        out = []
+        for up, down in zip(p + typ <= hi, p - typ >= lo, strict=True):
+            out.append("both" if up and down else "increase" if up else "decrease")
+        return tuple(out)
 
     # -- curve structure, for bounds -------------------------------------------------------
 

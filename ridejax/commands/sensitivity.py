@@ -9,6 +9,25 @@ HELP = ("derivatives of absorbed power and peak g with respect to every spring a
 
 _PART = {"x": None, "y": "force", "slope_lo": "initial slope", "slope_hi": "final slope"}
 _X_WORD = {"spring": "deflection", "damper": "rate"}
+_ROW_KEYS = ("value", "unit", "d_absorbed_power_w", "d_peak_g", "d_smooth_peak_g",
+             "d_peak_g_30hz", "d_smooth_peak_g_30hz", "typical_change", "direction",
+             "effect_w", "effect_g", "effect_g_30hz", "peak_may_jump", "peak_30hz_may_jump",
+             "rank")
+
+DERIVATIVES = {
+    "d_absorbed_power_w": "derivative of the driver's absorbed power (W) of the run",
+    "d_peak_g": "derivative of the true peak |acceleration| of the sampled record (g): "
+                "of |a| at the sample where the peak occurs (exact where that sample is "
+                "unique; one-sided at a near tie)",
+    "d_smooth_peak_g": "derivative of the smooth (log-sum-exp) surrogate of the peak at "
+                       "peak.temperature_g (g)",
+    "d_peak_g_30hz": "derivative of the true peak after the 30 Hz low-pass (g)",
+    "d_smooth_peak_g_30hz": "derivative of the smooth surrogate of the 30 Hz peak at "
+                            "peak_30hz.temperature_g (g)",
+    "units": "per unit of the parameter, units as in the classic file (ft, ft/s, lb, "
+             "lb/ft, lb-s/ft)",
+    "model": "all on the smoothed model (see smoothing)",
+}
 
 
 def add_parser(sub):
@@ -16,10 +35,28 @@ def add_parser(sub):
                        "taken on the smoothed model (exact curves have no derivative at "
                        "their kinks); the peak is the log-sum-exp smooth peak.")
     p.add_argument("vehicle", help="vehicle file or built-in name (e.g. m151a1)")
-    p.add_argument("terrain", help="terrain file or catalog name (e.g. BUMPS3)")
+    p.add_argument("terrain", nargs="?", default=None,
+                   help="terrain file or catalog name (e.g. BUMPS3); or use --terrain "
+                        "(repeatable) with --speeds and --limit for the surface gradient")
     p.add_argument("--speed", type=float, default=15.0, help="speed, mph (default 15)")
     p.add_argument("--temperature", type=float, default=None,
-                   help="temperature of the smooth peak, g (default 0.01)")
+                   help="fixed temperature of the smooth peaks, g (default: chosen from "
+                        "the signal so that the smooth peak is within --excess of the "
+                        "true peak)")
+    p.add_argument("--excess", type=float, default=1.0,
+                   help="the smooth peaks' excess over the true peaks, %% (default 1)")
+    p.add_argument("--tie-tolerance", type=float, default=2.0,
+                   help="the next local peak within this %% of the peak is a near tie "
+                        "(default 2)")
+    p.add_argument("--terrain", dest="terrains", action="append", default=[],
+                   metavar="TERRAIN",
+                   help="a course of the surface gradient (repeat for several)")
+    p.add_argument("--speeds", default=None,
+                   help="the surface's speed grid, mph: start:step:stop (stop included) "
+                        "or comma-separated (default 2:1:31)")
+    p.add_argument("--limit", default=None,
+                   help="the surface gradient: d(limit speed)/d(parameter) for each "
+                        "course, e.g. 6W (absorbed power)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object keyed by wheel, curve and breakpoint")
     return p
@@ -30,8 +67,7 @@ def _keyed(rows) -> dict:
     for r in rows:
         wheel = out.setdefault(f"wheel {r['wheel']}", {})
         curve = wheel.setdefault(r["curve"], {})
-        entry = {k: r[k] for k in ("value", "unit", "d_absorbed_power_w", "d_peak_g",
-                                   "typical_change", "effect_w", "effect_g", "rank")}
+        entry = {k: r[k] for k in _ROW_KEYS}
         if r["part"] in ("x", "y"):
             bp = curve.setdefault(f"breakpoint {r['breakpoint']}", {})
             bp[_X_WORD.get(r["curve"], "x") if r["part"] == "x" else "force"] = entry
@@ -40,45 +76,83 @@ def _keyed(rows) -> dict:
     return out
 
 
+def _peak_line(name: str, pk: dict) -> str:
+    line = (f"{name} {pk['peak_g']:.4f} g at {pk['time_s']:.3f} s (smooth surrogate "
+            f"{pk['smooth_peak_g']:.4f} g at T = {pk['temperature_g']:.3g} g, "
+            f"{100 * pk['smooth_excess']:+.2f} %)")
+    if pk["runner_up_index"] is None:
+        return line + "; no other local peak"
+    line += (f"; next local peak {pk['runner_up_g']:.4f} g at {pk['runner_up_time_s']:.3f} s, "
+             f"{100 * pk['gap']:.2f} % below")
+    if pk["near_tie"]:
+        line += (f": NEAR TIE (within {100 * pk['tolerance']:g} %): the peak may jump "
+                 "there and its derivative is one-sided")
+    return line
+
+
 def run(args) -> int:
-    from ..objectives import DEFAULT_PEAK_TEMPERATURE_G
+    from ..errors import InputError
     from ..run import load_terrain, load_vehicle
     from ..tune import sensitivities
 
     vehicle = load_vehicle(args.vehicle)
+    if args.limit is not None or args.terrains:
+        return _run_surface(args, vehicle)
+    if args.terrain is None:
+        raise InputError("a terrain (positional), or --terrain ... --speeds ... --limit 6W "
+                         "for the surface gradient", field="terrain")
     terrain = load_terrain(args.terrain)
-    temp = DEFAULT_PEAK_TEMPERATURE_G if args.temperature is None else args.temperature
-    if not temp > 0:
-        from ..errors import InputError
-
-        raise InputError("a positive temperature (g)", field="--temperature", value=temp)
-    rep = sensitivities(vehicle, terrain, args.speed, temperature_g=temp)
+    if args.temperature is not None and not args.temperature > 0:
+        raise InputError("a positive temperature (g)", field="--temperature",
+                         value=args.temperature)
+    rep = sensitivities(vehicle, terrain, args.speed, temperature_g=args.temperature,
+                        excess=args.excess / 100.0, tie_tolerance=args.tie_tolerance / 100.0)
     if args.json:
         print(json.dumps({
             "vehicle": vehicle.name, "terrain": terrain.label or terrain.name,
             "speed_mph": float(args.speed), "absorbed_power_w": rep["absorbed_power_w"],
             "peak_g": rep["peak_g"], "smooth_peak_g": rep["smooth_peak_g"],
-            "temperature_g": rep["temperature_g"], "smoothing": rep["smoothing"],
-            "derivatives": "d_absorbed_power_w in W per unit, d_peak_g (of the smooth "
-                           "peak) in g per unit, units as in the classic file",
-            "ranking": rep["ranking"], "wheels": _keyed(rep["rows"]),
+            "temperature_g": rep["temperature_g"], "peak_g_30hz": rep["peak_g_30hz"],
+            "smooth_peak_g_30hz": rep["smooth_peak_g_30hz"],
+            "peak": rep["peak"], "peak_30hz": rep["peak_30hz"],
+            "smoothing": rep["smoothing"], "derivatives": DERIVATIVES,
+            "ranking": rep["ranking"], "held": rep["held"], "wheels": _keyed(rep["rows"]),
         }, indent=2))
         return 0
     sm = rep["smoothing"]
     print(f"SENSITIVITIES  {vehicle.name}  over  {terrain.label or terrain.name}  at "
           f"{args.speed:.1f} MPH")
-    print(f"absorbed power {rep['absorbed_power_w']:.4f} W; peak {rep['peak_g']:.3f} g "
-          f"(smooth peak {rep['smooth_peak_g']:.3f} g: log-sum-exp at T = "
-          f"{rep['temperature_g']:g} g, whose derivative is the one shown)")
+    print(f"absorbed power {rep['absorbed_power_w']:.4f} W")
+    print(_peak_line("peak", rep["peak"]))
+    print(_peak_line("30 Hz peak", rep["peak_30hz"]))
     print(f"smoothed model: kinks blended over {sm['deflection'] * 12:g} in, "
-          f"{sm['rate'] * 12:g} in/s, {sm['force']:g} lb")
+          f"{sm['rate'] * 12:g} in/s, {sm['force']:g} lb; dPEAK is the true peak's "
+          "derivative (of |a| at the peak sample), dSMOOTH the surrogate's")
     print(rep["ranking"] + ".")
+    for h in rep["held"]:
+        print(f"held: {h['name']} = {h['value']:g} {h['unit']} ({h['reason']})")
     print()
-    head = (f"{'RANK':>4}  {'PARAMETER':<30} {'VALUE':>11} {'UNIT':<8} {'dP/dp W/UNIT':>13} "
-            f"{'dPEAK/dp g/UNIT':>15} {'TYPICAL':>9} {'EFFECT W':>10} {'EFFECT g':>10}")
+    head = (f"{'RANK':>4}  {'PARAMETER':<30} {'VALUE':>10} {'UNIT':<8} {'dP/dp W/UNIT':>12} "
+            f"{'dPEAK g/UNIT':>12} {'dSMOOTH':>11} {'dPEAK30':>11} {'TYPICAL':>9} {'WAY':<4} "
+            f"{'EFFECT W':>9} {'EFFECT g':>9}")
     print(head)
+    jumps = False
     for r in sorted(rep["rows"], key=lambda r: r["rank"]):
-        print(f"{r['rank']:>4}  {r['name']:<30} {r['value']:>11.5g} {r['unit']:<8} "
-              f"{r['d_absorbed_power_w']:>13.4e} {r['d_peak_g']:>15.4e} "
-              f"{r['typical_change']:>9.4g} {r['effect_w']:>+10.4f} {r['effect_g']:>+10.4f}")
+        mark = "*" if r["peak_may_jump"] else " "
+        jumps |= r["peak_may_jump"]
+        way = {"both": "+-", "increase": "+", "decrease": "-"}[r["direction"]]
+        print(f"{r['rank']:>4}  {r['name']:<30} {r['value']:>10.5g} {r['unit']:<8} "
+              f"{r['d_absorbed_power_w']:>12.4e} {r['d_peak_g']:>12.4e} "
+              f"{r['d_smooth_peak_g']:>11.3e} {r['d_peak_g_30hz']:>11.3e} "
+              f"{r['typical_change']:>9.4g} {way:<4} {r['effect_w']:>+9.4f} "
+              f"{r['effect_g']:>+9.4f}{mark}")
+    print("\nWAY: the directions a typical change may go and stay a valid vehicle "
+          "(+ only: the value sits on a bound).")
+    if jumps:
+        print("*: one typical change of this parameter closes the gap to the next local "
+              "peak (linearised): the peak may jump, and EFFECT g is then not its change.")
     return 0
+
+
+def _run_surface(args, vehicle) -> int:  # filled in below
+    raise NotImplementedError
