@@ -11,7 +11,9 @@ The user states
 * the **runs**: terrains and speeds (:class:`RunSet`), simulated in one batched,
   compiled call;
 * the **objective**: the mean absorbed power over the runs (default), the mean smooth
-  peak g or RMS g, any ``f(trajectory, vehicle) -> scalar`` averaged over the runs, or
+  peak g (at 0.01 g, or ``"smooth_peak_1pct"``: at temperatures chosen from the
+  starting design's records so that each smooth peak is within 1 % of the true peak)
+  or RMS g, any ``f(trajectory, vehicle) -> scalar`` averaged over the runs, or
   ``"speed_6w"``: maximise the mean 6 W (ride-limiting) speed over the terrains, with
   the limiting speed's implicit-function gradient from :mod:`ridejax.speed_limit`.
 
@@ -187,12 +189,51 @@ class RunSet:
 
 # -- objectives --------------------------------------------------------------------------
 
+@dataclasses.dataclass(frozen=True)
+class _Figure:
+    """A per-run figure ``fn(trajectory, vehicle)``, or ``fn(trajectory, aux)`` with a
+    per-run number (``aux=True``: the signal-chosen temperature).  Hashable by ``fn``,
+    so the compiled kernels are reused."""
+
+    fn: Callable
+    aux: bool = False
+
+    def __call__(self, tr, veh, a):
+        return self.fn(tr, a) if self.aux else self.fn(tr, veh)
+
+
 _PER_RUN = {
-    "absorbed_power": lambda tr, veh: objectives.absorbed_power_w(tr),
-    "smooth_peak": lambda tr, veh: objectives.smooth_peak_g(tr),
-    "rms": lambda tr, veh: objectives.rms_g(tr),
+    "absorbed_power": _Figure(lambda tr, veh: objectives.absorbed_power_w(tr)),
+    "smooth_peak": _Figure(lambda tr, veh: objectives.smooth_peak_g(tr)),
+    "smooth_peak_1pct": _Figure(lambda tr, t: objectives.smooth_peak_g(tr, t), aux=True),
+    "rms": _Figure(lambda tr, veh: objectives.rms_g(tr)),
 }
-_OBJECTIVE_UNITS = {"absorbed_power": "W", "smooth_peak": "g", "rms": "g", "speed_6w": "mph"}
+_OBJECTIVE_UNITS = {"absorbed_power": "W", "smooth_peak": "g", "smooth_peak_1pct": "g",
+                    "rms": "g", "speed_6w": "mph"}
+OBJECTIVES = {
+    "absorbed_power": "mean absorbed power over the runs, W",
+    "smooth_peak": "mean log-sum-exp smooth peak |acceleration| at the fixed temperature "
+                   f"{objectives.DEFAULT_PEAK_TEMPERATURE_G:g} g (reads up to ~15 % above "
+                   "the true peak on long records)",
+    "smooth_peak_1pct": "mean log-sum-exp smooth peak |acceleration|, each run at its own "
+                        "temperature, chosen from the starting design's record so that "
+                        "its smooth peak is within 1 % of its true peak, then held "
+                        "(objective_info['temperatures_g'])",
+    "rms": "mean RMS acceleration, g",
+    "speed_6w": "minus the mean 6 W speed over the terrains, mph",
+}
+"""The named objectives of :func:`tune`, in words."""
+
+
+def _run_temperatures(vehicle: Vehicle, runs: RunSet, smoothing: Smoothing,
+                      excess: float = objectives.DEFAULT_PEAK_EXCESS) -> np.ndarray:
+    """Per run, the temperature at which its smooth peak is within ``excess`` of its
+    true peak (:func:`ridejax.objectives.peak_temperature_g`), at ``vehicle``."""
+    trs = jax.jit(jax.vmap(lambda road, speed: simulate(
+        vehicle, road, speed, dt=runs.dt, n_steps=runs.n_steps, smoothing=smoothing)))(
+        runs.roads, jnp.asarray(runs.speeds))
+    return np.array([objectives.peak_temperature_g(jax.tree.map(lambda x, i=i: x[i], trs),
+                                                   excess) for i in range(runs.size)])
 
 
 def make_objective(
@@ -210,8 +251,10 @@ def make_objective(
         vehicle: the vehicle the fixed leaves come from.
         runs: the runs.
         objective: ``"absorbed_power"`` (W), ``"smooth_peak"`` (g, the log-sum-exp
-            peak of :func:`ridejax.objectives.smooth_peak_g`), ``"rms"`` (g), or a
-            function ``f(trajectory, vehicle) -> scalar`` (to be minimised).
+            peak of :func:`ridejax.objectives.smooth_peak_g` at 0.01 g),
+            ``"smooth_peak_1pct"`` (g, the same at per-run temperatures chosen at
+            ``vehicle`` so that each is within 1 % of the true peak), ``"rms"`` (g), or
+            a function ``f(trajectory, vehicle) -> scalar`` (to be minimised).
         smoothing: curve smoothing of the runs.
 
     Returns:
@@ -219,32 +262,37 @@ def make_objective(
     """
     per_run = _per_run(objective)
     roads, speeds = runs.roads, jnp.asarray(runs.speeds)
-    return lambda p: _mean_objective(p, vehicle, roads, speeds, space, per_run, runs.n_steps,
-                                     runs.dt, smoothing)
+    aux = jnp.asarray(_run_temperatures(vehicle, runs, smoothing) if per_run.aux
+                      else np.zeros(runs.size))
+    return lambda p: _mean_objective(p, vehicle, roads, speeds, aux, space, per_run,
+                                     runs.n_steps, runs.dt, smoothing)
 
 
-def _per_run(objective):
-    per_run = _PER_RUN.get(objective) if isinstance(objective, str) else objective
-    if per_run is None or not callable(per_run):
+def _per_run(objective) -> _Figure:
+    if isinstance(objective, str):
+        per_run = _PER_RUN.get(objective)
+    else:
+        per_run = _Figure(objective) if callable(objective) else None
+    if per_run is None:
         raise InputError(f"an objective from {', '.join(_PER_RUN)}, 'speed_6w' or a function",
                          field="objective", value=objective)
     return per_run
 
 
-def _mean_objective(p, vehicle, roads, speeds, space, per_run, n_steps, dt, smoothing):
+def _mean_objective(p, vehicle, roads, speeds, aux, space, per_run, n_steps, dt, smoothing):
     veh = space.apply(vehicle, p)
 
-    def one(road, speed):
+    def one(road, speed, a):
         tr = simulate(veh, road, speed, dt=dt, n_steps=n_steps, smoothing=smoothing)
-        return per_run(tr, veh)
+        return per_run(tr, veh, a)
 
-    return jnp.mean(jax.vmap(one)(roads, speeds))
+    return jnp.mean(jax.vmap(one)(roads, speeds, aux))
 
 
 # Module-level, so that every tune() call with the same space, vehicle structure, batch
 # shape and settings reuses one compiled kernel (the space is hashed by identity).
 _value_and_grad = jax.jit(jax.value_and_grad(_mean_objective),
-                          static_argnums=(4, 5, 6, 7, 8))
+                          static_argnums=(5, 6, 7, 8, 9))
 
 
 def _speed_6w_value_and_grad(space, vehicle, runs, smoothing):
@@ -593,6 +641,10 @@ class TuneResult:
         objective: the objective's name, and ``unit``.
         method: ``"optax"`` or ``"ipopt"``.
         message: a one-line summary (IPOPT's return status for ``"ipopt"``).
+        objective_info: which objective was used, in words (``name``, ``unit``,
+            ``description``; for ``"smooth_peak"`` its ``temperature_g``; for
+            ``"smooth_peak_1pct"`` the per-run ``temperatures_g``, in the runs' order,
+            and the ``excess``).
     """
 
     vehicle: Vehicle
@@ -604,6 +656,7 @@ class TuneResult:
     unit: str
     method: str
     message: str = ""
+    objective_info: dict = dataclasses.field(default_factory=dict)
 
     def changes(self) -> list[dict]:
         """``[{name, unit, before, after}]`` for every design variable (eager)."""
@@ -679,8 +732,11 @@ def tune(
         terrains: raw terrains, or a prepared :class:`RunSet` (then ``speeds_mph`` is
             ignored).
         speeds_mph: speeds, mph; every terrain runs at every speed.
-        objective: ``"absorbed_power"`` (mean W, default), ``"smooth_peak"`` (mean g),
-            ``"rms"`` (mean g), ``"speed_6w"`` (maximise the mean 6 W speed over the
+        objective: ``"absorbed_power"`` (mean W, default), ``"smooth_peak"`` (mean g,
+            log-sum-exp at 0.01 g), ``"smooth_peak_1pct"`` (mean g, log-sum-exp at
+            per-run temperatures chosen at the start so that each run's smooth peak is
+            within 1 % of its true peak, then held: one smooth function of the design;
+            see :attr:`TuneResult.objective_info`), ``"rms"`` (mean g), ``"speed_6w"`` (maximise the mean 6 W speed over the
             terrains, bracketed by the speeds), or ``f(trajectory, vehicle) -> scalar``
             (mean over runs, minimised).
         bounds: the bounds (default :func:`default_bounds`).
@@ -718,20 +774,33 @@ def tune(
     name = objective if isinstance(objective, str) else getattr(objective, "__name__", "custom")
     unit = _OBJECTIVE_UNITS.get(name, "")
 
+    info = {"name": name, "unit": unit,
+            "description": OBJECTIVES.get(name, "mean over the runs of a custom figure")}
     if objective == "speed_6w":
         vg_np = _speed_6w_value_and_grad(space, vehicle, runs, smoothing)
     else:
         per_run = _per_run(objective)
         roads, speeds = runs.roads, jnp.asarray(runs.speeds)
+        if per_run.aux:
+            temps = _run_temperatures(vehicle, runs, smoothing)
+            info.update(temperatures_g=temps.tolist(),
+                        excess=objectives.DEFAULT_PEAK_EXCESS)
+        else:
+            temps = np.zeros(runs.size)
+        if name == "smooth_peak":
+            info["temperature_g"] = objectives.DEFAULT_PEAK_TEMPERATURE_G
+        aux = jnp.asarray(temps)
 
         def vg_np(p):
-            val, g = _value_and_grad(jnp.asarray(p), vehicle, roads, speeds, space, per_run,
-                                     runs.n_steps, runs.dt, smoothing)
+            val, g = _value_and_grad(jnp.asarray(p), vehicle, roads, speeds, aux, space,
+                                     per_run, runs.n_steps, runs.dt, smoothing)
             return float(val), np.asarray(g, float)
 
     if method == "ipopt":
-        return _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, steps, name, unit,
-                           progress, callback)
+        res = _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, steps, name, unit,
+                          progress, callback)
+        res.objective_info = info
+        return res
     if method != "optax":
         raise InputError("'optax' or 'ipopt'", field="method", value=method)
 
@@ -772,7 +841,7 @@ def tune(
     tuned = space.designed(vehicle, p, role="tuned vehicle")
     return TuneResult(vehicle=tuned, initial=vehicle,
                       space=space, bounds=bounds, history=hist, objective=name, unit=unit,
-                      method="optax", message=msg)
+                      method="optax", message=msg, objective_info=info)
 
 
 def _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, max_iter, name, unit, progress,
@@ -1140,10 +1209,16 @@ def sensitivities(
             jnp.where(runner[1] >= 0, jnp.abs(a30[runner[1]]), 0.0),
         ])
 
-    temps = jnp.asarray([t_raw, t_30])
-    runner = jnp.asarray([r_raw, r_30])
-    vals = np.asarray(jax.jit(figures)(p0, temps, runner))
-    jac = np.asarray(jax.jit(jax.jacrev(figures))(p0, temps, runner))
+    @jax.jit
+    def value_and_jacobian(p, temps, runner):
+        # One compiled reverse pass, its seven cotangents batched (jacrev's vmap of the
+        # vjp), and the values from the same forward pass.
+        y, pull = jax.vjp(lambda q: figures(q, temps, runner), p)
+        return y, jax.vmap(pull)(jnp.eye(y.size, dtype=y.dtype))[0]
+
+    vals, jac = value_and_jacobian(p0, jnp.asarray([t_raw, t_30]),
+                                   jnp.asarray([r_raw, r_30]))
+    vals, jac = np.asarray(vals), np.asarray(jac)
     typ = space.typical_change(vehicle)
     dirs = space.directions(vehicle)
     effect_w = jac[0] * typ

@@ -326,8 +326,10 @@ def test_cli_sensitivity_json_matches_a_finite_difference(tmp_path, capsys):
     rep = json.loads(capsys.readouterr().out)
     w1 = rep["wheels"]["wheel 1"]
     assert set(w1) == {"spring", "damper"}
-    assert set(w1["damper"]) == {"breakpoint 1", "breakpoint 2", "breakpoint 3",
-                                 "initial slope", "final slope"}
+    # The (0 in/s, 0 lb) knot is held (validation pins a damper's force at rest).
+    assert set(w1["damper"]) == {"breakpoint 1", "breakpoint 3", "initial slope",
+                                 "final slope"}
+    assert "wheel 1 damper rate[2]" in {h["name"] for h in rep["held"]}
     entry = w1["damper"]["breakpoint 3"]["force"]
     assert entry["unit"] == "lb" and set(w1["spring"]["breakpoint 2"]) == {"deflection",
                                                                              "force"}

@@ -1,11 +1,13 @@
-"""``ridejax sensitivity``: d(absorbed power) and d(peak g) per spring and damper breakpoint."""
+"""``ridejax sensitivity``: d(absorbed power) and d(peak g) per spring and damper breakpoint,
+or d(6 W speed) per breakpoint for every course of a surface (``--limit``)."""
 
 from __future__ import annotations
 
 import json
 
 HELP = ("derivatives of absorbed power and peak g with respect to every spring and damper "
-        "breakpoint and end slope, ranked by effect")
+        "breakpoint and end slope, ranked by effect; with --terrain ... --speeds ... "
+        "--limit 6W, the derivatives of every course's 6 W speed")
 
 _PART = {"x": None, "y": "force", "slope_lo": "initial slope", "slope_hi": "final slope"}
 _X_WORD = {"spring": "deflection", "damper": "rate"}
@@ -33,7 +35,9 @@ DERIVATIVES = {
 def add_parser(sub):
     p = sub.add_parser("sensitivity", help=HELP, description=HELP + ".  Gradients are "
                        "taken on the smoothed model (exact curves have no derivative at "
-                       "their kinks); the peak is the log-sum-exp smooth peak.")
+                       "their kinks).  d_peak_g is the derivative of the true peak of the sampled "
+                       "record (|a| at the peak sample); d_smooth_peak_g that of its "
+                       "log-sum-exp surrogate.")
     p.add_argument("vehicle", help="vehicle file or built-in name (e.g. m151a1)")
     p.add_argument("terrain", nargs="?", default=None,
                    help="terrain file or catalog name (e.g. BUMPS3); or use --terrain "
@@ -154,5 +158,60 @@ def run(args) -> int:
     return 0
 
 
-def _run_surface(args, vehicle) -> int:  # filled in below
-    raise NotImplementedError
+def _parse_limit(text: str) -> float:
+    from ..errors import InputError
+
+    t = str(text).strip().upper().removesuffix("W").strip()
+    try:
+        w = float(t)
+    except ValueError:
+        raise InputError("an absorbed-power limit in W, e.g. 6W", field="--limit",
+                         value=text) from None
+    if not (w > 0 and w < float("inf")):
+        raise InputError("a positive absorbed-power limit (W)", field="--limit", value=text)
+    return w
+
+
+def _run_surface(args, vehicle) -> int:
+    import numpy as np
+
+    from ..errors import InputError
+    from ..run import load_terrain
+    from ..speed_limit import REACHED
+    from ..surface_gradient import limit_speed_gradients
+    from ..sweep import parse_speeds
+
+    if args.terrain is not None:
+        raise InputError("the courses as --terrain (repeatable) with --limit, not a "
+                         "positional terrain", field="terrain", value=args.terrain)
+    if not args.terrains:
+        raise InputError("at least one --terrain for the surface gradient", field="--terrain")
+    limit = _parse_limit("6W" if args.limit is None else args.limit)
+    speeds = parse_speeds(args.speeds or "2:1:31", "--speeds")
+    terrains = [load_terrain(t) for t in args.terrains]
+    res = limit_speed_gradients(vehicle, terrains, speeds, limit_w=limit)
+    if args.json:
+        print(json.dumps(res.to_json(), indent=2))
+        return 0
+    print(f"SURFACE GRADIENT  {vehicle.name}: d({limit:g} W speed)/d(parameter), speeds "
+          f"{speeds.min():g} to {speeds.max():g} mph, smoothed model")
+    reached = [i for i, s in enumerate(res.status) if s == REACHED]
+    for i, name in enumerate(res.names):
+        what = (f"{res.speed_mph[i]:.3f} mph (dP/dv {res.dP_dv[i]:.4g} W/mph)"
+                if i in reached else res.status[i] + ": no derivative")
+        print(f"  course {i + 1}: {name} ({res.labels[i]}): {what}")
+    if not reached:
+        return 0
+    print()
+    cols = "".join(f"{'C' + str(i + 1) + ' mph/UNIT':>15}" for i in reached)
+    print(f"{'PARAMETER':<30} {'UNIT':<8}{cols} {'TYPICAL':>9} {'MEAN EFFECT mph':>16}")
+    eff = np.mean(np.abs(res.effect_mph[reached]), axis=0)
+    for j in np.argsort(-eff, kind="stable"):
+        v = res.space.variables[j]
+        vals = "".join(f"{res.dv_dp[i, j]:>15.4e}" for i in reached)
+        print(f"{v.name:<30} {v.unit:<8}{vals} {res.typical_change[j]:>9.4g} "
+              f"{eff[j]:>16.4f}")
+    print("\nmph/UNIT: d(limiting speed)/d(parameter) = -(dP/dp)/(dP/dv) at the solved "
+          "speed; MEAN EFFECT: |that| x a typical change, averaged over the courses that "
+          "reach the limit.")
+    return 0

@@ -19,8 +19,11 @@ def add_parser(sub):
     p.add_argument("--vary", default="damper",
                    help="comma-separated: damper, spring (default damper)")
     p.add_argument("--objective", default="absorbed_power",
-                   choices=["absorbed_power", "smooth_peak", "rms"],
-                   help="mean over the runs to minimise (default absorbed_power)")
+                   choices=["absorbed_power", "smooth_peak", "smooth_peak_1pct", "rms"],
+                   help="mean over the runs to minimise (default absorbed_power); "
+                        "smooth_peak: log-sum-exp peak at 0.01 g; smooth_peak_1pct: "
+                        "at per-run temperatures chosen so that each smooth peak is "
+                        "within 1 %% of the true peak")
     p.add_argument("--method", default="optax", choices=["optax", "ipopt"])
     p.add_argument("--steps", type=int, default=30, help="optimizer steps (default 30)")
     p.add_argument("--learning-rate", type=float, default=0.1,
@@ -70,6 +73,7 @@ def run(args) -> int:
     if args.json:
         out = {"vehicle": vehicle.name, "terrains": [t.label or t.name for t in terrains],
                "speeds_mph": speeds, "objective": res.objective, "unit": res.unit,
+               "objective_info": res.objective_info,
                "method": res.method, "initial": float(h.objective[0]),
                "final": float(h.objective[-1]), "history": h.objective.tolist(),
                "grad_norm": h.grad_norm.tolist(), "out": str(path),
@@ -79,6 +83,10 @@ def run(args) -> int:
         return 0
     print(f"TUNE  {vehicle.name}: {res.objective} over {len(terrains)} terrain(s) x "
           f"{len(speeds)} speed(s), {res.method}")
+    print(f"objective: {res.objective_info.get('description', res.objective)}")
+    if "temperatures_g" in res.objective_info:
+        print("temperatures (g, per run): " + ", ".join(
+            f"{t:.3g}" for t in res.objective_info["temperatures_g"]))
     print(res.message)
     print()
     print(f"{'PARAMETER':<30} {'UNIT':<8} {'BEFORE':>12} {'AFTER':>12}")

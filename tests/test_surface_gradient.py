@@ -1,0 +1,101 @@
+"""The gradient of a speed-limit surface (issue 13, item 3): d(6 W speed)/d(breakpoint).
+
+:func:`ridejax.surface_gradient.limit_speed_gradients` gives every course's 6 W speed
+and its derivative with respect to every design variable in one batched call (the
+implicit-function rule ``dv*/dp = -(dP/dp)/(dP/dv)``, ``dP/dp`` by one vmapped reverse
+pass over the courses at their solved speeds).  Checked from outside against limits
+re-solved (:func:`ridejax.speed_limit.solve_limit_speed`, regula falsi to 1e-9 mph)
+for vehicles perturbed in one parameter, central differences.
+
+Tolerance 2 % (the issue's).  What separates the two: the secant ``dP/dv`` over
+``v* (1 +/- 0.2 %)`` stands for the total speed derivative of the power, which the
+road table makes jumpy at the scale of one table point per sample
+(:func:`ridejax.speed_limit.limit_speed_gradient`: the secant's effect is below 1 % on
+test profiles); the re-solved difference at ``h`` = 1e-2 of a typical change moves the
+speed by ~1e-2 mph, so its O(h^2) truncation and the 1e-9 mph root tolerance are
+negligible; and ``v*`` itself is the surface's root of the plain mean, within ~1e-4 mph
+of the continuous form's, which moves the derivative by ~1e-5.
+"""
+
+from __future__ import annotations
+
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import ridejax
+from ridejax.cards import write_terrain
+from ridejax.cli import main
+from ridejax.commands.sensitivity import _parse_limit
+from ridejax.design import DesignSpace
+from ridejax.dynamics import DEFAULT_SMOOTHING
+from ridejax.errors import InputError
+from ridejax.integrate import make_road, steps_for
+from ridejax.roughness import random_profile
+from ridejax.speed_limit import NOT_REACHED, REACHED, solve_limit_speed
+from ridejax.surface_gradient import limit_speed_gradients
+from ridejax.units import MPH
+
+
+def test_limit_option():
+    assert _parse_limit("6W") == 6.0 and _parse_limit("4.5 w") == 4.5 and _parse_limit("6") == 6.0
+    for bad in ("2.5g", "-1W", "W"):
+        with pytest.raises(InputError):
+            _parse_limit(bad)
+
+
+def _courses():
+    """Two 60-ft courses of 4 in RMS that reach 6 W between 6 and 30 mph, and a smooth
+    one that does not."""
+    return [random_profile(4.0, seed=1, n_points=61, name="R4A"),
+            random_profile(4.0, seed=4, n_points=61, name="R4B"),
+            random_profile(0.5, seed=5, n_points=61, name="SMOOTH")]
+
+
+@pytest.mark.slow
+def test_surface_gradient_matches_re_solved_limits_of_perturbed_vehicles():
+    veh = ridejax.load_vehicle("m151a1")
+    courses = _courses()
+    speeds = np.arange(6.0, 31.0, 4.0)
+    g = limit_speed_gradients(veh, courses, speeds)
+    assert g.status[:2] == [REACHED, REACHED] and g.status[2] == NOT_REACHED
+    assert np.all(np.isnan(g.dv_dp[2])) and np.isnan(g.speed_mph[2])
+    space = g.space
+    assert space.names == DesignSpace.of(veh, vary=("spring", "damper")).names
+    p0 = np.asarray(space.vector(veh), float)
+    typ = g.typical_change
+    # One kernel for every re-solve: the same table size and n_steps throughout.
+    lo_all = float(np.min(g.speed_mph[:2])) - 1.0
+    n = max(steps_for(veh, make_road(veh, c), lo_all * MPH) for c in courses[:2])
+    for name in ("wheel 1 damper force[3]", "wheel 2 spring force[2]"):
+        j = space.names.index(name)
+        h = 1e-2 * typ[j]
+        for i in (0, 1):
+            v = []
+            for sgn in (1, -1):
+                q = p0.copy()
+                q[j] += sgn * h
+                v.append(solve_limit_speed(space.apply(veh, jnp.asarray(q)), courses[i],
+                                           g.speed_mph[i] - 1.0, g.speed_mph[i] + 1.0,
+                                           smoothing=DEFAULT_SMOOTHING, n_steps=n))
+            fd = (v[0] - v[1]) / (2 * h)
+            assert g.dv_dp[i, j] == pytest.approx(fd, rel=2e-2), (name, i, g.dv_dp[i, j], fd)
+            assert abs(fd) * typ[j] > 1e-2  # a real effect: > 0.01 mph per typical change
+
+
+@pytest.mark.slow
+def test_cli_surface_gradient_json(tmp_path, capsys):
+    paths = []
+    for c in _courses():
+        paths += ["--terrain", str(write_terrain(c, tmp_path / f"{c.name}.ter"))]
+    assert main(["sensitivity", "m151a1", *paths, "--speeds", "6:4:30", "--limit", "6W",
+                 "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    c = rep["courses"]
+    assert [x["status"] for x in c] == [REACHED, REACHED, NOT_REACHED]
+    assert c[2]["d_limit_speed_mph"] is None and c[2]["limit_speed_mph"] is None
+    d = c[0]["d_limit_speed_mph"]["wheel 1 damper force[3]"]
+    assert d["unit"] == "lb" and d["d_limit_speed_mph"] != 0.0
+    assert "wheel 1 damper rate[2]" not in c[0]["d_limit_speed_mph"]  # held: f(0) = 0
