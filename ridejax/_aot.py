@@ -10,10 +10,11 @@ module is then compiled through the persistent cache (a load, not a compile).
 
 The key is everything the program depends on: the function, the source of every
 ridejax module (any edit makes new keys), the JAX version, the argument tree with its
-static values, and every array's shape and dtype.  Programs called
-eagerly go through here, sharded ones with their ``NamedSharding`` (under a trace, or
-with the cache off, the plain ``equinox.filter_jit`` runs).  Any failure to read or write an entry falls back to the
-plain path: the cache can only save time, never change or fail a run.
+static values, and every array's shape, dtype and sharding.  Programs called eagerly go
+through here, sharded ones with their ``NamedSharding`` (under a trace, or with the
+cache off, the plain ``equinox.filter_jit`` runs).  Any failure to read or write an
+entry falls back to the plain path: the cache can only save time, never change or fail
+a run.
 """
 
 from __future__ import annotations

@@ -133,7 +133,8 @@ def format_process(p: dict) -> list[str]:
     if "surface_warm_s" in p:
         lines += [
             f"   surface 10 x 30: warm {p['surface_warm_s']:.2f} s = "
-            f"{r['surface_warm_units']:.2f} units{mark('surface_warm_units', r['surface_warm_units'])}; "
+            f"{r['surface_warm_units']:.2f} units"
+            f"{mark('surface_warm_units', r['surface_warm_units'])}; "
             f"empty cache {p['surface_cold_s']:.2f} s = {r['surface_cold_units']:.2f} units"
             f"{mark('surface_cold_units', r['surface_cold_units'])}",
             f"   surface 10 x 30, empty cache / padded path without cache "

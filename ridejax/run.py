@@ -16,13 +16,12 @@ import os
 from pathlib import Path
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._aot import kept
 from . import metrics
 from . import validate as _validate
+from ._aot import kept
 from ._io import atomic_savez, load_npz
 from .dynamics import EXACT, Smoothing
 from .errors import InputError
@@ -40,7 +39,7 @@ from .integrate import (
 )
 from .streaming import RideAccumulator
 from .terrain import Terrain
-from .units import G, MPH
+from .units import MPH, G
 from .vehicle import Vehicle, physics_only
 
 __all__ = ["RideResult", "ride", "load_vehicle", "record_items", "save_record", "load_record"]

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -95,7 +94,7 @@ class RideAccumulator(NamedTuple):
     length_of_run: Array
 
     @classmethod
-    def of(cls, run, dt: float, lowpass_hz: float = 30.0) -> "RideAccumulator":
+    def of(cls, run, dt: float, lowpass_hz: float = 30.0) -> RideAccumulator:
         power = _foh_constants(((ABSORBED_POWER_NUM, ABSORBED_POWER_DEN),), dt)
         sections = _sos_sections(_LOWPASS_ORDER, float(lowpass_hz), dt)
         return cls(power, sections, float(dt), run.length_of_run + VALID_TOL_S,

@@ -613,7 +613,7 @@ class Progress:
     callback: Callable[[int, int], None] | None = None
 
     @classmethod
-    def of(cls, progress) -> "Progress":
+    def of(cls, progress) -> Progress:
         """From ``True`` / ``False`` / a callable / a Progress."""
         if isinstance(progress, Progress):
             return progress

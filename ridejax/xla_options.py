@@ -209,13 +209,13 @@ class CompileStats:
     cache_misses: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
-    def snapshot(self) -> "CompileStats":
+    def snapshot(self) -> CompileStats:
         with self._lock:
             return CompileStats(self.traces, self.trace_s, self.lowerings, self.lower_s,
                                 self.compiles, self.compile_s, self.cache_hits,
                                 self.cache_misses)
 
-    def __sub__(self, other: "CompileStats") -> "CompileStats":
+    def __sub__(self, other: CompileStats) -> CompileStats:
         return CompileStats(*(getattr(self, k) - getattr(other, k) for k in (
             "traces", "trace_s", "lowerings", "lower_s", "compiles", "compile_s",
             "cache_hits", "cache_misses")))

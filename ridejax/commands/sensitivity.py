@@ -177,10 +177,10 @@ def _run_surface(args, vehicle) -> int:
     import numpy as np
 
     from ..errors import InputError
-    from ._shared import load_terrain
     from ..speed_limit import REACHED
     from ..surface_gradient import limit_speed_gradients
     from ..sweep import parse_speeds
+    from ._shared import load_terrain
 
     if args.terrain is not None:
         raise InputError("the courses as --terrain (repeatable) with --limit, not a "

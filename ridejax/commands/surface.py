@@ -200,11 +200,9 @@ def run(args) -> int:
 
     from ..cards import atomic_write_text
     from ..errors import InputError
-    from ._shared import load_vehicle
     from ..speed_limit import bad_runs, obstacle_surface, speed_limit_surface
     from ..sweep import SweepInterrupted
-
-    from ._shared import number, run_steps
+    from ._shared import load_vehicle, number, run_steps
     from ._shared import speeds as parse_speeds
 
     t0 = time.perf_counter()
@@ -260,8 +258,6 @@ def run(args) -> int:
             obs = obstacle_surface(vehicle, heights, ospeeds, limit_g=args.limit_g,
                                    lowpass=args.lowpass, **common)
     except SweepInterrupted as e:
-        if "bar" in bar:
-            bar.pop("bar").close()
         g = e.partial
         metric = ("absorbed_power_w" if phase["what"] == "terrain"
                   else ("peak_g_30hz" if args.lowpass else "peak_g"))
@@ -289,8 +285,6 @@ def run(args) -> int:
               "all that was kept; nothing was written", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
-        if "bar" in bar:
-            bar.pop("bar").close()
         if phase["stage"] == "refine":
             note = (f"interrupted while refining the {phase['what']} limiting speeds (the "
                     "grid was finished but is not printed)")
