@@ -87,7 +87,7 @@ def process_figures(*, repeats: int = 2, full: bool = True, progress=None) -> di
             w, text = _timed(cli + grid + ["--speeds", "2:1:31", "--json"], env("surface"),
                              capture=True)
             out["surface_cold_s"] = w
-            rep = json.loads(text)
+            rep = json.loads(text)["terrains"]
             out["executed_over_useful"] = rep["executed_steps"] / rep["useful_steps"]
             out["surface_refine_runs"] = rep["refine_runs"]
             out["surface_warm_s"] = _best(cli + grid + ["--speeds", "2:1:31"],
