@@ -50,6 +50,8 @@ from .vehicle import Tandem as Tandem
 from .vehicle import Vehicle as Vehicle
 from .vehicle import Wheel as Wheel
 from . import roughness as roughness
+from . import plotting as plotting
+from . import tables as tables
 from . import speed_limit as speed_limit
 from . import sweep as sweep
 from .roughness import random_profile as random_profile

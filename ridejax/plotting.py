@@ -1,23 +1,59 @@
-"""Plots: matplotlib only (Agg backend, imported lazily); takes results, computes no physics.
+"""Plots: matplotlib only (imported lazily); takes results, computes no physics.
 
-Every figure is written atomically (a temporary file in the same folder, then renamed),
-and every axis carries its signal's label and units.
+Every plot function takes an optional ``ax=`` (matplotlib Axes to draw on; a new figure
+by default) and returns the figure, so a notebook can compose panels; given a ``path``
+(the functions the command line uses), it writes the file instead and returns the path.
+Files are written atomically (a temporary file in the same folder, then renamed), and
+every axis carries its signal's label and units.  Outside Jupyter, with no backend
+chosen, the Agg backend is used.
 """
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 from ._io import atomic_savefig
 
 
 def _pyplot():
+    """pyplot, on the Agg backend unless a backend was already chosen.
+
+    A Jupyter kernel (``MPLBACKEND`` set to the inline backend) or a session that imported
+    pyplot keeps its own backend, so figures show inline there.
+    """
     import matplotlib
 
-    matplotlib.use("Agg", force=False)
+    if "matplotlib.pyplot" not in sys.modules and not os.environ.get("MPLBACKEND"):
+        matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _new_or_given(ax, **subplots):
+    """``(fig, ax, owned)``: a new figure's axes, or the given axes and their figure."""
+    if ax is None:
+        fig, ax = _pyplot().subplots(**subplots)
+        return fig, ax, True
+    return ax.figure, ax, False
+
+
+def _finish(fig, path, owned: bool, *, dpi: int = 110, fmt: str | None = "png"):
+    """Write ``fig`` to ``path`` (atomically) and return the path; with no path, the figure.
+
+    A figure made here is closed once written; a figure the caller's axes belong to is
+    left open (the caller may draw more on it).
+    """
+    if path is None:
+        if owned:
+            fig.tight_layout()
+        return fig
+    if owned:
+        fig.tight_layout()
+        return _save_atomic(fig, path, dpi=dpi, fmt=fmt)
+    return atomic_savefig(fig, path, dpi=dpi, **({} if fmt is None else {"format": fmt}))
 
 
 def _save_atomic(fig, path, *, dpi: int, fmt: str | None = None) -> Path:
@@ -39,8 +75,17 @@ def _save_png_atomic(fig, path) -> Path:
 # -- BCRET data check and BANALYZE signals (ridejax check / analyze) ---------------------
 
 
-def plot_data_check(t, pitch_rad, z_ft, *, title: str, verdict: str, path) -> Path:
-    """The data check: CG pitch (deg) and CG vertical displacement (in) against time (s)."""
+def plot_data_check(t, pitch_rad, z_ft, *, title: str, verdict: str, path=None, ax=None):
+    """The data check: CG pitch (deg) and CG vertical displacement (in) against time (s).
+
+    Args:
+        t, pitch_rad, z_ft: time (s), CG pitch (rad, front up), CG height change (ft).
+        title, verdict: figure title and the verdict text printed under the plots.
+        path: write the figure there (PNG, atomically) and return the path; None: return
+            the figure.
+        ax: a pair of matplotlib Axes ``(pitch, displacement)`` to draw on (default: a
+            new two-panel figure).
+    """
     import numpy as np
 
     plt = _pyplot()
@@ -59,7 +104,12 @@ def plot_data_check(t, pitch_rad, z_ft, *, title: str, verdict: str, path) -> Pa
         mid, half = 0.5 * (lo + hi), max(0.5 * (hi - lo) * 1.15, 0.5 * span)
         return mid - half, mid + half
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
+    owned = ax is None
+    if owned:
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True)
+    else:
+        ax1, ax2 = ax
+        fig = ax1.figure
     ax1.plot(t, pitch_deg, color="C0")
     ax1.axhline(0.0, color="k", lw=0.6, ls="--")
     ax1.set_ylim(*limits(pitch_deg, 0.2, include=0.0))
@@ -72,64 +122,71 @@ def plot_data_check(t, pitch_rad, z_ft, *, title: str, verdict: str, path) -> Pa
     ax2.set_xlabel("time (s)")
     ax2.grid(True, alpha=0.4)
     ax2.ticklabel_format(axis="y", useOffset=False)
+    if not owned:
+        ax1.set_title(title, fontsize=10)
+        return fig if path is None else atomic_savefig(fig, path, dpi=110, format="png")
     fig.suptitle(title, fontsize=10)
     fig.text(0.01, 0.005, verdict, fontsize=7, family="monospace", va="bottom")
     fig.tight_layout(rect=(0, 0.11, 1, 1))
-    return _save_png_atomic(fig, path)
+    return fig if path is None else _save_png_atomic(fig, path)
 
 
-def plot_signal(t, values, *, label: str, units: str, title: str, path) -> Path:
-    """A signal against time (BANALYZE's time plot)."""
+def plot_signal(t, values, *, label: str, units: str, title: str, path=None, ax=None):
+    """A signal against time (BANALYZE's time plot).
+
+    ``path``: write a PNG there and return the path (None: return the figure); ``ax``:
+    matplotlib Axes to draw on (default: a new figure).
+    """
     import numpy as np
 
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    fig, ax, owned = _new_or_given(ax, figsize=(7.5, 4.0))
     ax.plot(np.asarray(t, float), np.asarray(values, float), lw=0.8)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"{label} ({units})", fontsize=8)
     ax.set_title(f"{title}\n{label}", fontsize=9)
     ax.grid(True, alpha=0.4)
-    fig.tight_layout()
-    return _save_png_atomic(fig, path)
+    return _finish(fig, path, owned)
 
 
-def plot_signal_psd(f_hz, psd, *, df: float, label: str, units: str, title: str, path,
-                    fmax: float = 25.0) -> Path:
-    """A signal's PSD (units^2/Hz) against frequency, 0 to ``fmax`` Hz, df stated."""
+def plot_signal_psd(f_hz, psd, *, df: float, label: str, units: str, title: str, path=None,
+                    fmax: float = 25.0, ax=None):
+    """A signal's PSD (units^2/Hz) against frequency, 0 to ``fmax`` Hz, df stated.
+
+    ``path`` and ``ax`` as :func:`plot_signal`.
+    """
     import numpy as np
 
-    plt = _pyplot()
     f = np.asarray(f_hz, float)
     s = np.asarray(psd, float)
     keep = f <= fmax
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    fig, ax, owned = _new_or_given(ax, figsize=(7.5, 4.0))
     ax.plot(f[keep], s[keep], lw=0.8)
     ax.set_xlabel(f"frequency (Hz); resolution df = {df:.4g} Hz")
     ax.set_ylabel(f"PSD ({units})^2/Hz", fontsize=8)
     ax.set_title(f"{title}\nPSD OF {label}", fontsize=9)
     ax.set_xlim(0.0, fmax)
     ax.grid(True, alpha=0.4)
-    fig.tight_layout()
-    return _save_png_atomic(fig, path)
+    return _finish(fig, path, owned)
 
 
 def plot_signal_histogram(edges, counts, *, label: str, units: str, title: str,
-                          path) -> Path:
-    """A signal's histogram: percent of samples per bin."""
+                          path=None, ax=None):
+    """A signal's histogram: percent of samples per bin.
+
+    ``path`` and ``ax`` as :func:`plot_signal`.
+    """
     import numpy as np
 
-    plt = _pyplot()
     e = np.asarray(edges, float)
     c = np.asarray(counts, float)
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    fig, ax, owned = _new_or_given(ax, figsize=(7.5, 4.0))
     ax.bar(e[:-1], 100.0 * c / max(c.sum(), 1.0), width=np.diff(e), align="edge",
            edgecolor="k", linewidth=0.4)
     ax.set_xlabel(f"{label} ({units})", fontsize=8)
     ax.set_ylabel("percent of samples")
     ax.set_title(f"{title}\nHISTOGRAM OF {label}", fontsize=9)
     ax.grid(True, alpha=0.4, axis="y")
-    fig.tight_layout()
-    return _save_png_atomic(fig, path)
+    return _finish(fig, path, owned)
 
 
 # -- speed-limit surfaces (ridejax surface / obstacle; ridejax.speed_limit) --------------
@@ -155,7 +212,7 @@ def plot_ride_limit_vs_rms(surfaces, ax=None, *, labels=None):
 
     Terrains where the limit is not reached are drawn as open up-triangles at the
     highest speed run ("at least this fast"), those where it is reached below the lowest
-    speed as open down-triangles at the lowest.  Returns the axes.
+    speed as open down-triangles at the lowest.  Returns the figure the axes belong to.
     """
     import numpy as np
 
@@ -191,14 +248,15 @@ def plot_ride_limit_vs_rms(surfaces, ax=None, *, labels=None):
     ax.set_ylim(0.0, 1.08 * top)
     ax.grid(True, alpha=0.4)
     ax.legend(fontsize=7)
-    return ax
+    return ax.figure
 
 
 def plot_obstacle_peaks(surface, ax=None):
     """Peak vertical acceleration (g) against speed (mph), one line per obstacle height.
 
     ``surface`` is a ``LimitSurface`` of ``kind="obstacle"``; the limit is a dashed line
-    and each height's limiting speed a cross on it.  Returns the axes.
+    and each height's limiting speed a cross on it.  ``ax``: matplotlib Axes to draw on
+    (default: a new figure).  Returns the figure.
     """
     import numpy as np
 
@@ -224,7 +282,7 @@ def plot_obstacle_peaks(surface, ax=None):
     ax.set_title(f"Semicircular obstacles: peak g vs speed ({lim:g} g limit)", fontsize=10)
     ax.grid(True, alpha=0.4)
     ax.legend(title="height", fontsize=7)
-    return ax
+    return ax.figure
 
 
 def plot_power_map(surface, ax=None):
@@ -233,7 +291,7 @@ def plot_power_map(surface, ax=None):
     Rows are the terrains sorted by RMS roughness (labelled name and RMS), columns the
     speeds; the colour scale is logarithmic; the limit (6 W) is a contour and each
     terrain's refined limiting speed a white dot; a diverged run's cell is left blank.
-    Returns the axes.
+    ``ax``: matplotlib Axes to draw on (default: a new figure).  Returns the figure.
     """
     import numpy as np
     from matplotlib.colors import LogNorm
@@ -266,11 +324,11 @@ def plot_power_map(surface, ax=None):
     ax.set_xlabel("speed (mph)")
     ax.set_title(f"Absorbed power; white: the {lim:g} W contour and limiting speeds",
                  fontsize=10)
-    return ax
+    return ax.figure
 
 
 def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", *,
-                             title: str | None = None) -> Path:
+                             title: str | None = None, ax=None):
     """The ``ridejax surface --plot`` figure: every panel there is data for, one file.
 
     Args:
@@ -279,9 +337,12 @@ def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", 
         obstacles: a ``LimitSurface`` of ``kind="obstacle"``, or None.
         path: output file; the format follows the suffix (.png, .pdf, .svg).
         title: figure title (default: the vehicle name).
+        ax: a sequence of matplotlib Axes, one per panel (limit speeds and power map if
+            there are terrains, obstacle peaks if there are obstacles); default: a new
+            figure with a row of panels.
 
     Returns:
-        The path written (atomically).
+        The path written (atomically), or the figure when ``path`` is None.
     """
     plt = _sl_pyplot()
     ters = terrains if isinstance(terrains, (list, tuple)) else (
@@ -289,8 +350,16 @@ def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", 
     panels = (2 if ters else 0) + (1 if obstacles is not None else 0)
     if panels == 0:
         raise ValueError("nothing to plot: give terrain and/or obstacle results")
-    fig, axes = plt.subplots(1, panels, figsize=(6.0 * panels, 4.8))
-    axes = list(axes) if panels > 1 else [axes]
+    owned = ax is None
+    if owned:
+        fig, axes = plt.subplots(1, panels, figsize=(6.0 * panels, 4.8))
+        axes = list(axes) if panels > 1 else [axes]
+    else:
+        axes = list(ax) if isinstance(ax, (list, tuple)) or hasattr(ax, "flat") else [ax]
+        axes = list(getattr(ax, "flat", axes))
+        if len(axes) != panels:
+            raise ValueError(f"ax: {panels} axes needed (one per panel), got {len(axes)}")
+        fig = axes[0].figure
     k = 0
     if ters:
         plot_ride_limit_vs_rms(ters, axes[0])
@@ -300,8 +369,14 @@ def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", 
         plot_obstacle_peaks(obstacles, axes[k])
     name = (ters[0] if ters else obstacles).vehicle_name
     fig.suptitle(title or name, fontsize=11)
-    fig.tight_layout()
-    return _sl_save(fig, path)
+    if path is None:
+        if owned:
+            fig.tight_layout()
+        return fig
+    if owned:
+        fig.tight_layout()
+        return _sl_save(fig, path)
+    return atomic_savefig(fig, path, dpi=120)
 
 
 # -- tuning (ridejax tune; ridejax.tune) ----------------------------------------------------
@@ -317,7 +392,7 @@ def plot_tune_history(history, ax=None, *, unit: str = "W", label: str = "object
         ax: an axis to draw on (default: a new figure).
         unit, label: the objective's unit and name for the axis.
         path: if given, write the figure there (format from the suffix) and return the
-            path; otherwise return the axis.
+            path; otherwise return the figure.
     """
     import numpy as np
 
@@ -336,10 +411,7 @@ def plot_tune_history(history, ax=None, *, unit: str = "W", label: str = "object
     ax2.set_ylabel(f"|gradient| ({unit} per typical change)", color="C1")
     ax.set_title("convergence")
     ax.grid(True, alpha=0.3)
-    if path is None:
-        return ax
-    (fig or ax.figure).tight_layout()
-    return _sl_save(fig or ax.figure, path)
+    return _finish(ax.figure, path, fig is not None, dpi=120, fmt=None)
 
 
 def plot_curve_change(before, after, ax=None, *, xlabel: str = "rate (in/s)",
@@ -378,7 +450,4 @@ def plot_curve_change(before, after, ax=None, *, xlabel: str = "rate (in/s)",
     ax.set_title(title)
     ax.legend()
     ax.grid(True, alpha=0.3)
-    if path is None:
-        return ax
-    (fig or ax.figure).tight_layout()
-    return _sl_save(fig or ax.figure, path)
+    return _finish(ax.figure, path, fig is not None, dpi=120, fmt=None)

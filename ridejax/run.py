@@ -107,6 +107,21 @@ class RideResult(eqx.Module):
             "method": self.method,
         }
 
+    def _repr_html_(self) -> str:
+        """Jupyter's view: the classic outputs with units (:func:`ridejax.tables.ride_html`)."""
+        from .tables import ride_html
+
+        return ride_html(self)
+
+    def to_pandas(self):
+        """A one-row pandas DataFrame of the classic outputs (``ridejax[notebook]``).
+
+        For many runs: ``ridejax.tables.runs_to_pandas(results)``.
+        """
+        from .tables import runs_to_pandas
+
+        return runs_to_pandas([self])
+
     def printout(self) -> str:
         """The BVRIDE block of the report's Figure 2."""
         v = self.vehicle

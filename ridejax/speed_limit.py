@@ -509,6 +509,25 @@ class LimitSurface:
     def metric(self) -> str:
         return self.crossings.metric
 
+    def to_xarray(self):
+        """The grid and the limiting speeds as an ``xarray.Dataset`` (course x speed_mph;
+        :func:`ridejax.tables.grid_to_xarray`, needs ``pip install "ridejax[notebook]"``)."""
+        from .tables import grid_to_xarray
+
+        return grid_to_xarray(self.grid, self)
+
+    def to_pandas(self):
+        """The limiting speed per course as a pandas DataFrame (``ridejax[notebook]``)."""
+        from .tables import surface_to_pandas
+
+        return surface_to_pandas(self)
+
+    def _repr_html_(self) -> str:
+        """Jupyter's view: the limiting speed per course (:func:`ridejax.tables.surface_html`)."""
+        from .tables import surface_html
+
+        return surface_html(self)
+
     def to_json(self) -> dict:
         """Every grid value and every limiting speed, with units in the keys."""
         g, c = self.grid, self.crossings

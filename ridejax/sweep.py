@@ -409,6 +409,13 @@ class SweepResult:
     def __getitem__(self, metric: str) -> np.ndarray:
         return self.values[metric]
 
+    def to_xarray(self):
+        """An ``xarray.Dataset`` over (course, speed_mph) (:func:`ridejax.tables.grid_to_xarray`;
+        needs ``pip install "ridejax[notebook]"``)."""
+        from .tables import grid_to_xarray
+
+        return grid_to_xarray(self)
+
 
 class SweepInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`sweep`; ``partial`` holds the chunks that finished."""
