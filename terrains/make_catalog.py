@@ -40,8 +40,8 @@ LEAD_FT = 5.0
 # spaced 31 ft apart", 190 points at 1 ft): four bumps with 2-ft ramps and a 1-ft top,
 # 31 ft of level ground between them (36-ft pitch), the first 10 ft in.  The report's
 # peak and P/RMS^2 fix the bump, its RMS the count (4.1 such bumps):
-# studies/05_appendix_i_discrepancy.py; five bumps fit no symmetric trapezoid
-# (studies/00_bumps3_reconstruction.py).
+# studies/00_appendix_i_and_bumps3.ipynb; five bumps fit no symmetric trapezoid
+# (the same notebook, section 4).
 BUMPS3_SHAPE = {"ramp_ft": 2.0, "top_ft": 1.0, "first_ft": 10.0, "spacing": "gap", "count": 4}
 
 

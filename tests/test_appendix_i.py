@@ -36,7 +36,7 @@ def test_rms_reproduced(appendix_i):
 def test_peak_and_power_reproduced(appendix_i):
     # 10 % is the issue's tolerance.  BUMPS3's shape is not given: the shipped
     # reconstruction (four 2/1/2-ft trapezoids, terrains/README.md) was chosen because a
-    # single bump's peak and P/RMS^2 match the report's (studies/05), not tuned to pass.
+    # single bump's peak and P/RMS^2 match the report's (studies/00_appendix_i_and_bumps3.ipynb), not tuned to pass.
     assert abs(appendix_i.peak_g - REPORT["peak_g"]) / REPORT["peak_g"] < 0.10
     assert abs(appendix_i.absorbed_power_w - REPORT["absorbed_power_w"]) < 0.10
 

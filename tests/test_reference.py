@@ -11,9 +11,6 @@
 """
 
 import json
-import os
-import subprocess
-import sys
 import time
 
 import casadi as ca
@@ -22,7 +19,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import REPO
 from helpers import jeep as hand_jeep
 from vehicles import SPEEDS_MPH, VEHICLES, jeep, matrix_terrains
 
@@ -276,41 +272,6 @@ def test_smoothed_path_converges_to_exact_as_width_goes_to_zero():
     assert np.all(np.diff(hist) < 0), hist
     assert np.all(np.diff(power) < 0), power
     assert hist[-1] < 0.1 * hist[0]
-
-
-# -- the study --------------------------------------------------------------------------
-
-
-def test_classic_validation_study_runs(matrix, tmp_path):
-    """``python studies/01_classic_validation.py`` (reusing the matrix computed above)."""
-    script = REPO / "studies" / "01_classic_validation.py"
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(
-        [str(REPO), os.environ.get("PYTHONPATH", "")]))
-    t0 = time.perf_counter()
-    proc = subprocess.run(
-        [sys.executable, str(script), "--matrix-json", str(matrix[1]), "--out", str(tmp_path)],
-        capture_output=True, text=True, env=env, timeout=240, cwd=REPO,
-    )
-    wall = time.perf_counter() - t0
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "Appendix I" in proc.stdout and "agreement" in proc.stdout.lower()
-    for f in ("appendix_i_time_histories.png", "matrix_agreement.png"):
-        assert (tmp_path / f).stat().st_size > 1000
-    table = json.loads((tmp_path / "classic_validation.json").read_text())
-    assert set(table) >= {"appendix_i", "matrix"}
-    assert wall < 120.0, wall
-
-
-@pytest.mark.slow
-@pytest.mark.skipif(not os.environ.get("RIDEJAX_SLOW"), reason="set RIDEJAX_SLOW=1 to run")
-def test_classic_validation_study_runs_from_scratch(tmp_path):
-    script = REPO / "studies" / "01_classic_validation.py"
-    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(REPO))
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, str(script), "--out", str(tmp_path)],
-                          capture_output=True, text=True, env=env, timeout=300, cwd=REPO)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    assert time.perf_counter() - t0 < 120.0
 
 
 def test_reference_needs_concrete_inputs():

@@ -279,20 +279,3 @@ def test_surface_cli_ctrl_c_prints_what_was_finished(tmp_path, capsys, monkeypat
     assert "interrupted after 1 of 2 chunks (2 of 4 runs)" in captured.err
     assert "nothing was written" in captured.err and not (tmp_path / "x.json").exists()
     assert captured.out.count("1.25") == 2  # the finished runs are printed
-
-
-@pytest.mark.slow
-def test_study_03_runs(tmp_path):
-    """The speed-limit study in its quick mode (about a minute on two cores)."""
-    import subprocess
-    import sys
-
-    from helpers import REPO
-
-    proc = subprocess.run([sys.executable, str(REPO / "studies" / "03_speed_limit_surface.py"),
-                           "--quick", "--out", str(tmp_path)], capture_output=True, text=True,
-                          timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    data = json.loads((tmp_path / "03_speed_limit_surface_quick.json").read_text())
-    assert set(data) == {"jeep", "tracked6"}
-    assert (tmp_path / "03_speed_limit_surface_quick.png").stat().st_size > 10_000

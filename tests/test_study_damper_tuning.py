@@ -1,32 +1,35 @@
-"""CI run of ``studies/04_damper_tuning.py --quick`` (about a minute on two cores).
+"""The damper-tuning study's run (``studies/nbtools.tune_jeep_dampers``) in its quick size.
 
-The study tunes the Appendix I jeep's dampers for minimum mean absorbed power over
+Notebook 02 tunes the Appendix I jeep's dampers for minimum mean absorbed power over
 random terrains (reduced here to 2 terrains x 2 speeds, 6 steps) and must show the
-improvement on the exact reference path: its exit status says so, and the numbers
-it writes are checked here.
+improvement on the exact reference path; this checks the same run outside Jupyter, and
+that the tuned vehicle file reads back to the design the tuning found.
 """
 
-import json
-import subprocess
 import sys
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+import numpy as np
+
+import ridejax
+from helpers import REPO
+
+sys.path.insert(0, str(REPO / "studies"))
+from nbtools import reference_powers, tune_jeep_dampers  # noqa: E402
 
 
 def test_damper_tuning_study_quick(tmp_path):
-    script = REPO / "studies" / "04_damper_tuning.py"
-    res = subprocess.run([sys.executable, str(script), "--quick", "--out", str(tmp_path)],
-                         capture_output=True, text=True, timeout=600, check=False)
-    assert res.returncode == 0, res.stdout + res.stderr
-    summary = json.loads((tmp_path / "damper_tuning.json").read_text())
-    ref = summary["results"]["tuning/reference"]
-    assert ref["mean_after_w"] < 0.95 * ref["mean_before_w"]
-    # The smoothed model the tuning used and the exact reference agree on both designs.
-    sm = summary["results"]["tuning/smoothed"]
-    assert abs(sm["mean_after_w"] / ref["mean_after_w"] - 1.0) < 0.01
-    h = summary["history_w"]
-    assert len(h) == summary["steps"] + 1 and h[-1] < h[0]
-    for name in ("damper_tuning_curves.png", "damper_tuning_convergence.png",
-                 "damper_tuning_power_vs_speed.png", "damper_tuned.veh"):
-        assert (tmp_path / name).stat().st_size > 0
+    study = tune_jeep_dampers("quick", out=tmp_path)
+    res, tuned = study["result"], study["tuned"]
+    h = np.asarray(res.history.objective)
+    assert len(h) == study["size"]["steps"] + 1 and h[-1] < h[0]
+    assert all(study["bounds"].satisfied(p) for p in res.history.params)
+    assert study["path"].stat().st_size > 0
+    space = study["space"]
+    np.testing.assert_allclose(space.vector(tuned), space.vector(res.vehicle), rtol=1e-6)
+    ters, speeds = study["terrains"], study["speeds_mph"]
+    before = reference_powers(study["vehicle"], ters, speeds)["power"].mean()
+    after = reference_powers(tuned, ters, speeds)["power"].mean()
+    assert after < 0.95 * before, (before, after)
+    # The smoothed model the tuning used and the exact reference agree on the tuned design.
+    sm = ridejax.sweep.sweep(tuned, ters, list(speeds), smoothing=ridejax.DEFAULT_SMOOTHING)
+    assert abs(np.mean(sm["absorbed_power_w"]) / after - 1.0) < 0.01

@@ -1,0 +1,70 @@
+"""Every study notebook (``studies/*.ipynb``) runs top to bottom in quick mode.
+
+Each notebook executes in a fresh Jupyter kernel (nbclient; ``studies/run_notebooks.py``)
+with ``RIDEJAX_QUICK=1``; a cell that raises, such as a failed ``nbtools.check`` against
+the report, the reference path or a finite difference, fails its test.  The notebooks of
+one session share an output folder (notebook 03 reads notebook 02's tuned vehicle) and a
+JAX compilation cache that starts empty, as on a clean clone.  Needs the ``test`` extra
+(nbclient, nbformat, ipykernel), not pandas or xarray.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+import pytest
+
+from helpers import REPO
+
+sys.path.insert(0, str(REPO / "studies"))
+import run_notebooks  # noqa: E402
+
+NOTEBOOKS = run_notebooks.notebooks()
+
+
+@pytest.fixture(scope="session")
+def study_out(tmp_path_factory):
+    return tmp_path_factory.mktemp("study_out")
+
+
+def test_every_study_is_a_notebook():
+    names = [p.name for p in NOTEBOOKS]
+    assert len(names) >= 5, names
+    assert not sorted(REPO.glob("studies/[0-9][0-9]_*.py")), "a study script left beside the notebooks"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_runs_in_quick_mode(path, study_out, monkeypatch):
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    nb, seconds = run_notebooks.execute(path, quick=True, out=study_out, timeout=900,
+                                        keep_failed=study_out / "failed" / path.name)
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                   for o in c.get("outputs", []))
+    assert "mode: quick" in text
+    assert "FAIL" not in text
+    assert "checks passed" in text  # every notebook ends with nbtools.summary()
+
+
+def test_committed_outputs_are_full_mode():
+    """The committed notebooks carry full-mode outputs, figures inline (run_notebooks.py)."""
+    import nbformat
+
+    for path in NOTEBOOKS:
+        nb = nbformat.read(path, as_version=4)
+        outs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+        text = "".join(o.get("text", "") for o in outs)
+        assert "mode: full" in text, f"{path.name}: not executed in full mode"
+        assert any("image/png" in o.get("data", {}) for o in outs), f"{path.name}: no figure"
+        assert "FAIL" not in text and not any(o.get("output_type") == "error" for o in outs)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("pandas") is None, reason="pandas not installed")
+def test_pandas_is_optional_for_the_notebooks():
+    """The notebooks import neither pandas nor xarray (only try the conversions)."""
+    import nbformat
+
+    for path in NOTEBOOKS:
+        src = "\n".join(c.source for c in nbformat.read(path, as_version=4).cells
+                        if c.cell_type == "code")
+        assert "import pandas" not in src and "import xarray" not in src, path.name
