@@ -3,14 +3,15 @@
     python studies/run_notebooks.py            # full mode: re-execute every notebook and
                                                # save its outputs in place (what is committed)
     python studies/run_notebooks.py --quick    # quick mode (RIDEJAX_QUICK=1), as CI runs them;
-                                               # executed copies go to studies/out/executed/
+                                               # executed copies go to studies/out/quick/executed/
     python studies/run_notebooks.py 00 02      # only the notebooks whose names start so
 
 Each notebook runs in a fresh Jupyter kernel (nbclient) whose working directory is
 ``studies/`` and whose ``PYTHONPATH`` starts with this checkout, so it imports this tree's
-``ridejax`` and ``nbtools``.  A notebook that raises (a failed ``check``) stops the run
-with the cell's error (the others still run; the exit status is 1).  In full mode every figure in a cell tagged ``readme-figure`` is
-also written to ``studies/figures/<notebook>.png`` (the README shows them).  The per-
+``ridejax`` and ``nbtools``.  A notebook that raises (a failed ``check``) stops at that
+cell and is reported with the cell's error (the others still run; the exit status is
+1).  In full mode every figure in a cell tagged ``readme-figure`` is also written to
+``studies/figures/<notebook>.png`` (the README shows them).  The per-
 notebook and total wall times are printed; ``--json FILE`` writes them.
 """
 
@@ -101,7 +102,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("only", nargs="*", help="notebook name prefixes (default: all)")
     ap.add_argument("--quick", action="store_true",
-                    help="quick mode (RIDEJAX_QUICK=1); outputs go to studies/out/executed/")
+                    help="quick mode (RIDEJAX_QUICK=1); copies go to studies/out/quick/executed/")
     ap.add_argument("--out", type=Path, default=None,
                     help="the notebooks' output folder (RIDEJAX_STUDY_OUT; default studies/out)")
     ap.add_argument("--timeout", type=int, default=1800, help="per-cell limit, s")
@@ -117,7 +118,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     for p in paths:
         print(f"{p.name} ({'quick' if args.quick else 'full'} mode) ...", flush=True)
-        failed = (args.out or HERE / "out") / "failed" / p.name
+        mode = "quick" if args.quick else "full"
+        failed = (args.out or HERE / "out") / mode / "failed" / p.name
         try:
             nb, s = execute(p, quick=args.quick, out=args.out, timeout=args.timeout,
                             keep_failed=failed)
@@ -128,7 +130,7 @@ def main(argv=None) -> int:
             continue
         times[p.name] = s
         if args.quick:
-            dest = (args.out or HERE / "out") / "executed" / p.name
+            dest = (args.out or HERE / "out") / "quick" / "executed" / p.name
             dest.parent.mkdir(parents=True, exist_ok=True)
             nbformat.write(nb, dest)
         else:

@@ -10,7 +10,6 @@ JAX compilation cache that starts empty, as on a clean clone.  Needs the ``test`
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 
 import pytest
@@ -31,7 +30,8 @@ def study_out(tmp_path_factory):
 def test_every_study_is_a_notebook():
     names = [p.name for p in NOTEBOOKS]
     assert len(names) >= 5, names
-    assert not sorted(REPO.glob("studies/[0-9][0-9]_*.py")), "a study script left beside the notebooks"
+    left = sorted(REPO.glob("studies/[0-9][0-9]_*.py"))
+    assert not left, f"study scripts left beside the notebooks: {left}"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
@@ -59,7 +59,6 @@ def test_committed_outputs_are_full_mode():
         assert "FAIL" not in text and not any(o.get("output_type") == "error" for o in outs)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("pandas") is None, reason="pandas not installed")
 def test_pandas_is_optional_for_the_notebooks():
     """The notebooks import neither pandas nor xarray (only try the conversions)."""
     import nbformat

@@ -7,7 +7,6 @@ their tests skip without them and the error names the extra.
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from types import SimpleNamespace
 
@@ -21,8 +20,16 @@ from ridejax.integrate import Trajectory
 from ridejax.speed_limit import LimitSurface, crossings_on_grid
 from ridejax.sweep import SweepResult
 
-HAS_PANDAS = importlib.util.find_spec("pandas") is not None
-HAS_XARRAY = importlib.util.find_spec("xarray") is not None
+def _importable(name: str) -> bool:
+    try:
+        __import__(name)
+    except ImportError:
+        return False
+    return True
+
+
+HAS_PANDAS = _importable("pandas")
+HAS_XARRAY = _importable("xarray")
 
 
 def _result(method="rk4"):
