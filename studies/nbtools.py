@@ -52,9 +52,9 @@ def setup(name: str) -> Path:
     import jax
 
     if os.environ.get("RIDEJAX_JAX_CACHE", "1") != "0":
+        # Compiled (and traced) kernels kept for the next notebook and the next run.
         cache = os.environ.get("JAX_COMPILATION_CACHE_DIR") or str(OUT_ROOT / "jax_cache")
-        jax.config.update("jax_compilation_cache_dir", cache)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+        ridejax.use_compilation_cache(cache)
     out = OUT / name
     out.mkdir(parents=True, exist_ok=True)
     print(f"mode: {MODE} (RIDEJAX_QUICK={os.environ.get('RIDEJAX_QUICK', '')!r}); "
