@@ -17,9 +17,14 @@ misses the road-table term of the speed derivative).  ``P`` is the absorbed powe
 continuous in the run length (:func:`ridejax.speed_limit.absorbed_power_continuous_w`)
 on the smoothed model (``DEFAULT_SMOOTHING``), the form whose derivatives exist; the
 surface itself is solved on the same smoothed model, so ``v*`` and its gradient belong
-to one model.  (The plain mean's root differs from the continuous form's by about one
-sample's share of the mean, ~1e-4 mph; the derivative at a speed that close is the
-same to ~1e-5.)
+to one model.  (The surface's root is that of the plain mean, which differs from the
+continuous form's by about one sample's share of the mean, a few 1e-4 mph; the
+derivative at a speed that close is the same to well below 1e-3 except at a kink of
+``P(v)``.)  The speed derivative is a secant because ``P(v)`` carries a fine staircase
+of jumps (wheels crossing road-table points at the sample times): its slope between
+jumps (1.9 W/mph over 1e-3 mph on a 60 ft course) is not its slope over a range of
+speeds (2.5 W/mph over 0.035 mph); ``dv*/dp`` is the derivative at the secant's scale,
+``v* (1 +/- speed_step)``, which is what a design change of a typical size sees.
 
 Courses whose power stays below the limit over the speed range are ``"not reached"``;
 those at the limit already at the lowest speed ``"reached below the lowest speed"``;

@@ -53,7 +53,7 @@ def test_default_space_leaves_out_the_pinned_numbers():
     # The trap itself: the freed zero knot, moved by its typical change, is refused.
     free = DesignSpace.of(veh, vary=("damper",), fix_origin=())
     j = free.names.index("wheel 1 damper rate[2]")
-    p = np.asarray(free.vector(veh), float)
+    p = np.array(free.vector(veh), float)
     p[j] += free.typical_change(veh)[j]
     with pytest.raises(InputError, match="cannot push at rest"):
         validate_vehicle(free.apply(veh, jnp.asarray(p)))
@@ -75,32 +75,31 @@ def test_limits_and_directions():
     assert step["wheel 1 damper final slope"] > 0
 
 
-def _moved_file_runs(veh, space, j, step, path, terrain):
-    p = np.asarray(space.vector(veh), float)
+def _moved_file_checks(veh, space, j, step, path):
+    """Move variable ``j``, write, read back: what ``ridejax check`` runs must pass."""
+    p = np.array(space.vector(veh), float)
     p[j] += step
     write_vehicle(space.apply(veh, jnp.asarray(p)), path)
     back = read_vehicle(path)
     validate_vehicle(back, file=str(path))
     res = data_check(back)
     assert res.settled, (space.names[j], step)
-    r = ridejax.ride(back, terrain, 10.0)
-    assert np.isfinite(r.absorbed_power_w) and np.isfinite(r.peak_g)
     return np.asarray(space.vector(back), float)[j]
 
 
 def test_every_variable_moves_by_its_typical_change_into_a_valid_file(tmp_path):
     """Every variable of the default sensitivity space (so every one it can rank), moved
     by its typical change the way :meth:`DesignSpace.typical_step` gives, written, read
-    back, validated, data-checked and ridden."""
+    back, validated and data-checked (settled), as ``ridejax check`` does; the slow test
+    below rides the top-ranked ones too, both ways."""
     veh = ridejax.load_vehicle("m151a1")
     space = DesignSpace.of(veh, vary=("spring", "damper"))
     steps = space.typical_step(veh)
-    terrain = obstacle_terrain(3.0)
     p0 = np.asarray(space.vector(veh), float)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # not even a model warning
         for j in range(space.size):
-            got = _moved_file_runs(veh, space, j, steps[j], tmp_path / f"m{j}.veh", terrain)
+            got = _moved_file_checks(veh, space, j, steps[j], tmp_path / f"m{j}.veh")
             # The file holds the move (to the card's ~7 significant digits).
             assert got == pytest.approx(p0[j] + steps[j], rel=1e-6, abs=1e-9)
 
@@ -125,7 +124,7 @@ def test_top_ranked_parameters_of_the_sensitivity_command_move_both_ways(tmp_pat
         assert e["typical_change"] == pytest.approx(typ[j])
         signs = {"both": (1, -1), "increase": (1,), "decrease": (-1,)}[e["direction"]]
         for s in signs:
-            p = np.asarray(space.vector(veh), float)
+            p = np.array(space.vector(veh), float)
             p[j] += s * typ[j]
             path = write_vehicle(space.apply(veh, jnp.asarray(p)), tmp_path / f"v{j}{s}.veh")
             assert main(["check", str(path), "--no-plot"]) == 0, (space.names[j], s)

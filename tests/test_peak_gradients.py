@@ -19,12 +19,13 @@ runs' argmax is the base run's) makes the difference quotient that sample's, so 
 errs only by the O(h^2) truncation and the rounding of the card file.  The step is
 1e-2 of the parameter's typical change (0.48 lb for a damper force, 0.01 in/s for a
 damper knot), which moves the peak by ~1e-4 of itself, far less than the gap to the next
-local peak (>= 7 % on these runs).  The card file rounds the written numbers to about
-seven significant digits; the quotient therefore divides by the difference of the
-*read-back* parameter vectors, and the other parameters' read-back differences are
-asserted to be negligible (below 1e-9 of a typical change).  Measured agreement: ~1e-6
-relative on both runs, so 1 % has three orders of margin while still failing the old
-smooth-peak derivative (off by 10 to 100 % on these runs, sign flips on the bump).
+local peak (~10 % on these runs).  The card file rounds the written numbers to about
+seven significant digits, so the difference of the peaks is compared with the
+derivative along the difference of the *read-back* parameter vectors (which is the
+step to 1e-4, and nothing else to 1e-4 of the step: asserted).  Measured: the largest
+relative difference over the five parameters that move the peak most, raw and 30 Hz,
+is 9.6e-7 on the random course and 3.1e-7 over the bump, so 1 % has four orders of
+margin for the truncation and rounding it has to absorb.
 """
 
 from __future__ import annotations
@@ -214,3 +215,47 @@ def test_true_peak_gradient_matches_finite_differences_through_card_files(case, 
                                                             along)
             worst = max(worst, abs(diff / along - 1))
     print(f"{case}: largest relative difference {worst:.2e}")
+
+
+# -- the tuning surrogate ----------------------------------------------------------------
+
+
+def _short_runs():
+    from ridejax.tune import RunSet
+
+    veh = ridejax.load_vehicle("m151a1")
+    courses = [random_profile(2.0, seed=3, n_points=31), random_profile(3.0, seed=4,
+                                                                        n_points=31)]
+    return veh, RunSet.of(veh, courses, [15.0])
+
+
+@pytest.mark.slow  # two compiles of a batched run: ~90 s on a loaded 2-core machine
+def test_smooth_peak_1pct_objective_is_within_one_percent_of_the_true_peaks():
+    from ridejax.integrate import simulate
+    from ridejax.tune import make_objective
+
+    veh, runs = _short_runs()
+    space = DesignSpace.of(veh, vary=("damper",))
+    f = make_objective(space, veh, runs, "smooth_peak_1pct")
+    value = float(jax.jit(f)(space.vector(veh)))
+    peaks = jax.jit(jax.vmap(lambda road, speed: objectives.peak_g(simulate(
+        veh, road, speed, n_steps=runs.n_steps, smoothing=DEFAULT_SMOOTHING))))(
+        runs.roads, jnp.asarray(runs.speeds))
+    # Each run's smooth peak is 0.99 % to 1 % above its true peak, so is their mean.
+    mean = float(np.mean(np.asarray(peaks)))
+    assert 1.0099 * mean <= value <= 1.01 * mean
+
+
+@pytest.mark.slow
+def test_tune_says_which_smooth_peak_it_used():
+    from ridejax.tune import tune
+
+    veh, runs = _short_runs()
+    space = DesignSpace.of(veh, vary=("damper",))
+    res = tune(veh, space, runs, objective="smooth_peak_1pct", steps=1, progress=False)
+    info = res.objective_info
+    assert res.objective == info["name"] == "smooth_peak_1pct" and res.unit == "g"
+    assert "within 1 %" in info["description"] and len(info["temperatures_g"]) == 2
+    assert all(t > 0 for t in info["temperatures_g"]) and info["excess"] == 0.01
+    res0 = tune(veh, space, runs, objective="smooth_peak", steps=1, progress=False)
+    assert res0.objective_info["temperature_g"] == 0.01

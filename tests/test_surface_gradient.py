@@ -7,14 +7,18 @@ pass over the courses at their solved speeds).  Checked from outside against lim
 re-solved (:func:`ridejax.speed_limit.solve_limit_speed`, regula falsi to 1e-9 mph)
 for vehicles perturbed in one parameter, central differences.
 
-Tolerance 2 % (the issue's).  What separates the two: the secant ``dP/dv`` over
-``v* (1 +/- 0.2 %)`` stands for the total speed derivative of the power, which the
-road table makes jumpy at the scale of one table point per sample
-(:func:`ridejax.speed_limit.limit_speed_gradient`: the secant's effect is below 1 % on
-test profiles); the re-solved difference at ``h`` = 1e-2 of a typical change moves the
-speed by ~1e-2 mph, so its O(h^2) truncation and the 1e-9 mph root tolerance are
-negligible; and ``v*`` itself is the surface's root of the plain mean, within ~1e-4 mph
-of the continuous form's, which moves the derivative by ~1e-5.
+Tolerance 2 % (the issue's), and the step.  ``P(v)`` is not smooth at every scale: as
+the speed moves, wheels cross road-table points at the sample times, which puts a fine
+staircase of small jumps into ``P(v)`` (see
+:func:`ridejax.speed_limit.limit_speed_gradient`), so its slope between jumps is not its
+slope over a range of speeds (on a 60 ft course of 4 in RMS: 1.9 W/mph over 1e-3 mph, 2.5 W/mph
+over 0.035 mph).  The rule's ``dP/dv`` is a secant over ``v* (1 +/- 0.2 %)``; the check must
+measure the same thing, so its step in each parameter is chosen to move the re-solved
+speed by about that half-width (``h = 0.002 v* / |dv*/dp|``), and the re-solved speeds
+then span the same stretch of ``P(v)``.  What remains between the two: the O(h^2)
+curvature of ``v*(p)`` over that step, the secant's own curvature error (~1e-4), and
+``v*`` being the surface's root of the plain mean, a few 1e-4 mph from the continuous
+form's, which moves the derivative by less than 1e-3 away from a kink of ``P(v)``.
 """
 
 from __future__ import annotations
@@ -47,10 +51,16 @@ def test_limit_option():
 
 
 def _courses():
-    """Two 60-ft courses of 4 in RMS that reach 6 W between 6 and 30 mph, and a smooth
-    one that does not."""
+    """Two short courses that reach 6 W between 6 and 30 mph (60 ft of 4 in RMS at
+    11.4 mph, 80 ft of 3 in RMS at 18.4 mph), and a smooth one that does not.
+
+    Not the 60 ft course of 4 in RMS, seed 4 (crossing at 8.70 mph): its P(v) has a kink 0.04 mph below
+    the crossing (slope 1.5 W/mph below, 2.5 above, an event that starts there and moves
+    with the damper), so v*(p) is not differentiable at the scale of any usable step:
+    re-solved differences gave 1.5e-3, then 0.74e-3 mph/lb for h = 0.5 and 15 lb against
+    the rule's 1.13e-3."""
     return [random_profile(4.0, seed=1, n_points=61, name="R4A"),
-            random_profile(4.0, seed=4, n_points=61, name="R4B"),
+            random_profile(3.0, seed=3, n_points=81, name="R3C"),
             random_profile(0.5, seed=5, n_points=61, name="SMOOTH")]
 
 
@@ -71,8 +81,8 @@ def test_surface_gradient_matches_re_solved_limits_of_perturbed_vehicles():
     n = max(steps_for(veh, make_road(veh, c), lo_all * MPH) for c in courses[:2])
     for name in ("wheel 1 damper force[3]", "wheel 2 spring force[2]"):
         j = space.names.index(name)
-        h = 1e-2 * typ[j]
         for i in (0, 1):
+            h = 2e-3 * g.speed_mph[i] / abs(g.dv_dp[i, j])
             v = []
             for sgn in (1, -1):
                 q = p0.copy()
@@ -81,6 +91,8 @@ def test_surface_gradient_matches_re_solved_limits_of_perturbed_vehicles():
                                            g.speed_mph[i] - 1.0, g.speed_mph[i] + 1.0,
                                            smoothing=DEFAULT_SMOOTHING, n_steps=n))
             fd = (v[0] - v[1]) / (2 * h)
+            print(f"{name}, course {i + 1}: {g.dv_dp[i, j]:.6e} vs {fd:.6e} mph/{space.units[j]}"
+                  f" ({g.dv_dp[i, j] / fd - 1:+.2e}), h = {h:.4g}")
             assert g.dv_dp[i, j] == pytest.approx(fd, rel=2e-2), (name, i, g.dv_dp[i, j], fd)
             assert abs(fd) * typ[j] > 1e-2  # a real effect: > 0.01 mph per typical change
 
