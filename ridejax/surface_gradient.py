@@ -54,7 +54,7 @@ import numpy as np
 from .design import DesignSpace
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
-from .integrate import DEFAULT_DT, Road, make_road, simulate, steps_for
+from .integrate import Road, make_road, simulate, steps_for
 from .speed_limit import (
     POWER_LIMIT_W,
     REACHED,

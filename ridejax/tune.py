@@ -736,9 +736,9 @@ def tune(
             log-sum-exp at 0.01 g), ``"smooth_peak_1pct"`` (mean g, log-sum-exp at
             per-run temperatures chosen at the start so that each run's smooth peak is
             within 1 % of its true peak, then held: one smooth function of the design;
-            see :attr:`TuneResult.objective_info`), ``"rms"`` (mean g), ``"speed_6w"`` (maximise the mean 6 W speed over the
-            terrains, bracketed by the speeds), or ``f(trajectory, vehicle) -> scalar``
-            (mean over runs, minimised).
+            see :attr:`TuneResult.objective_info`), ``"rms"`` (mean g), ``"speed_6w"``
+            (maximise the mean 6 W speed over the terrains, bracketed by the speeds),
+            or ``f(trajectory, vehicle) -> scalar`` (mean over runs, minimised).
         bounds: the bounds (default :func:`default_bounds`).
         method: ``"optax"`` (projected gradient) or ``"ipopt"``.
         optimizer: an ``optax.GradientTransformation`` acting on variables in units of
