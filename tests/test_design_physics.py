@@ -87,6 +87,23 @@ def _moved_file_checks(veh, space, j, step, path):
     return np.asarray(space.vector(back), float)[j]
 
 
+def test_every_variable_moves_by_its_typical_change_into_a_file_that_validates(tmp_path):
+    """Every variable of the default sensitivity space, moved by its typical step, written
+    and read back, passes ``validate_vehicle`` (the check's refusal rules); the slow test
+    below runs the data check on each as well."""
+    veh = ridejax.load_vehicle("m151a1")
+    space = DesignSpace.of(veh, vary=("spring", "damper"))
+    steps = space.typical_step(veh)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # not even a model warning
+        for j in range(space.size):
+            p = np.array(space.vector(veh), float)
+            p[j] += steps[j]
+            path = write_vehicle(space.apply(veh, jnp.asarray(p)), tmp_path / f"m{j}.veh")
+            validate_vehicle(read_vehicle(path), file=str(path))
+
+
+@pytest.mark.slow  # 24 data checks: ~3 min on a loaded 2-core machine
 def test_every_variable_moves_by_its_typical_change_into_a_valid_file(tmp_path):
     """Every variable of the default sensitivity space (so every one it can rank), moved
     by its typical change the way :meth:`DesignSpace.typical_step` gives, written, read
