@@ -123,7 +123,7 @@ def format_process(p: dict) -> list[str]:
 
     def mark(key, value):
         t = TARGETS.get(key)
-        return "" if t is None else (f" (target <= {t:g}{'' if value <= t else ', NOT MET'})")
+        return "" if t is None else (f" (target <= {t:.3g}{'' if value <= t else ', NOT MET'})")
 
     lines = [f"6. whole processes (python -m ridejax.cli, own cache folder; unit = python -c "
              f"'import jax; jax.numpy.zeros(1)' = {p['unit_s']:.2f} s):",
