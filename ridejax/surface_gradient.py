@@ -54,13 +54,14 @@ import numpy as np
 from .design import DesignSpace
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
-from .integrate import Road, make_road, simulate, steps_for
+from .integrate import make_road, simulate, steps_for
 from .speed_limit import (
     POWER_LIMIT_W,
     REACHED,
     absorbed_power_continuous_w,
     speed_limit_surface,
 )
+from .sweep import stack_roads
 from .terrain import Terrain
 from .units import MPH
 from .vehicle import Vehicle
@@ -150,24 +151,6 @@ class SurfaceGradient:
         }
 
 
-def _stack(roads: Sequence[Road]) -> Road:
-    """One Road with a leading batch axis; tables padded level with their last point."""
-    nw = max(r.wheels.n_points for r in roads)
-    ng = max(r.ground.n_points for r in roads)
-
-    def pad(z, n):
-        z = np.asarray(z, float)
-        return np.concatenate([z, np.full(n - z.size, z[-1])])
-
-    return Road(
-        wheels=Terrain(np.stack([pad(r.wheels.elevation, nw) for r in roads]),
-                       np.array([float(r.wheels.spacing) for r in roads])),
-        ground=Terrain(np.stack([pad(r.ground.elevation, ng) for r in roads]),
-                       np.array([float(r.ground.spacing) for r in roads])),
-        length=np.array([float(r.length) for r in roads]),
-    )
-
-
 def _power(veh, road, speed, n_steps, dt, smoothing):
     traj = simulate(veh, road, speed, dt=dt, n_steps=n_steps, smoothing=smoothing,
                     checkpoint=True, save="driver")
@@ -250,11 +233,11 @@ def limit_speed_gradients(
         v = speed[rows]
         n_steps = max(steps_for(vehicle, r, s * (1.0 - speed_step) * MPH, dt)
                       for r, s in zip(roads, v, strict=True))
-        batch = _stack(roads)
+        batch = stack_roads(roads)
         p0 = space.vector(vehicle)
         g = np.asarray(_grads_fn(space, n_steps, dt, smoothing)(
             p0, vehicle, batch, jnp.asarray(v * MPH)), float)
-        both = _stack(roads + roads)
+        both = stack_roads(roads + roads)
         vs = np.concatenate([v * (1.0 + speed_step), v * (1.0 - speed_step)])
         f = np.asarray(_values_fn(n_steps, dt, smoothing)(vehicle, both,
                                                            jnp.asarray(vs * MPH)), float)
