@@ -408,7 +408,7 @@ class Plan:
         self.dt, self.smoothing, self.metric_fn = float(dt), smoothing, metric_fn
         # RIDEJAX_SWEEP_PADDED=1: the pre-0.2 path (every run padded to the longest, a
         # static step count), kept as the benchmark's baseline; same numbers.
-        self.streaming = (metric_fn is ride_metrics
+        self.runtime_steps = (metric_fn is ride_metrics
                           and os.environ.get("RIDEJAX_SWEEP_PADDED", "0") != "1")
         self.devices = devices
         self.n_devices = len(jax.devices() if devices is None else devices)
@@ -422,7 +422,7 @@ class Plan:
             chunk_size = chunk_size_for(vehicle, self.n_steps, self.n_devices, memory_mb,
                                         streaming=metric_fn is ride_metrics,
                                         road_points=_road_bytes(self.stacked) // 8)
-            if self.streaming and speeds_mph is not None:
+            if self.runtime_steps and speeds_mph is not None:
                 v = np.asarray(speeds_mph, float) * MPH
                 steps = run_steps(vehicle, np.repeat(self.lengths_ft, v.size),
                                   np.tile(v, len(self.roads)), self.dt)
@@ -449,7 +449,7 @@ class Plan:
         """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``."""
         roads = jax.device_put(jax.tree.map(lambda x: x[sel], self._host), self._shard)
         speeds = jax.device_put(np.asarray(speeds_ftps, float), self._shard)
-        if self.streaming:
+        if self.runtime_steps:
             steps = jax.device_put(np.int32(n), self._repl)
             return _streaming_kernel(self._vehicle, roads, speeds, steps, self.dt,
                                      self.smoothing)
@@ -469,7 +469,7 @@ class Plan:
         ti = np.asarray(terrain_index, dtype=int).ravel()
         v = np.asarray(speeds_ftps, dtype=float).ravel()
         c = self.chunk_size
-        if not self.streaming:
+        if not self.runtime_steps:
             return np.arange(ti.size), np.full(self.n_chunks(ti.size), self.n_steps)
         steps = run_steps(self.vehicle, self.lengths_ft[ti], v, self.dt)
         order = np.argsort(-steps, kind="stable")
@@ -493,7 +493,7 @@ class Plan:
         out = {} if out is None else out
         c = self.chunk_size
         order, chunk_steps = self.schedule(ti, v)
-        if self.streaming:
+        if self.runtime_steps:
             self.useful_steps += int(run_steps(self.vehicle, self.lengths_ft[ti], v,
                                                self.dt).sum())
         for k in range(self.n_chunks(total)):
@@ -591,7 +591,7 @@ def estimate(plan: Plan, terrain_index, speeds_ftps) -> dict:
     _, chunk_steps = plan.schedule(ti, v)
     executed = int(plan.chunk_size * np.sum(chunk_steps))
     useful = (int(run_steps(plan.vehicle, plan.lengths_ft[ti], v, plan.dt).sum())
-              if plan.streaming else executed)
+              if plan.runtime_steps else executed)
     rate = NOMINAL_RATE * plan.n_devices / n_dof(plan.vehicle)
     return {"runs": int(ti.size), "useful_steps": useful, "executed_steps": executed,
             "chunks": int(chunk_steps.size), "chunk_size": plan.chunk_size,
