@@ -265,8 +265,8 @@ def run(args) -> int:
                                                        np.nan)))
         done = int(np.isfinite(vals).sum())
         runs = len(g.names) * g.speeds_mph.size
-        note = (f"interrupted in the {phase['what']} grid after {g.chunks_done} of "
-                f"{g.chunks_total} chunks ({done} of {runs} runs)")
+        note = (f"interrupted after {g.chunks_done} of {g.chunks_total} chunks ({done} of "
+                f"{runs} runs) of the {phase['what']} grid")
         if args.json:
             print(json.dumps({
                 "interrupted": True, "message": note + "; nothing was written",
