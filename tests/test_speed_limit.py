@@ -263,14 +263,14 @@ def test_surface_cli_ctrl_c_prints_what_was_finished(tmp_path, capsys, monkeypat
     # Ctrl-C arrives during the second.  What is under test is the command's handling.
     calls = []
 
-    def fake(vehicle, roads, speeds, **kw):
+    def fake(self, sel, speeds, n_steps):
         calls.append(1)
         if len(calls) > 1:
             raise KeyboardInterrupt
         b = np.asarray(speeds).size
         return {k: np.full(b, 1.25) for k in sw.METRICS}
 
-    monkeypatch.setattr(sw, "batched_metrics", fake)
+    monkeypatch.setattr(sw.Plan, "_chunk", fake)
     f = write_terrain(TERRAINS[0], tmp_path / "T0.ter")
     rc = main(["surface", "m151a1", "--terrain", str(f), "--speeds", "5,6,7,8",
                "--chunk-size", "2", "--no-progress", "--out", str(tmp_path / "x.json")])

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 
+import jax
 import numpy as np
 import pytest
 
@@ -34,7 +35,7 @@ def _terrains():
 
 
 def _fake(bad: dict, refine_bad=None):
-    """A stand-in for ``sweep.batched_metrics``.
+    """A stand-in for a Plan's kernel call (``sweep.Plan._chunk``).
 
     Args:
         bad: ``{(length ft, speed mph): power W}``: these runs diverged; the power they
@@ -64,6 +65,15 @@ def _fake(bad: dict, refine_bad=None):
     return fake
 
 
+def _patch(monkeypatch, fake):
+    """Put ``fake`` in place of the kernel: each chunk of a Plan gets its rows' roads."""
+
+    def chunk(self, sel, speeds, n_steps):
+        return fake(self.vehicle, jax.tree.map(lambda x: x[sel], self._host), speeds)
+
+    monkeypatch.setattr(sw.Plan, "_chunk", chunk)
+
+
 def _files(tmp_path):
     return [str(write_terrain(t, tmp_path / f"{t.name}.ter")) for t in _terrains().values()]
 
@@ -73,7 +83,7 @@ def test_surface_prints_good_speeds_and_names_the_diverged_runs(tmp_path, capsys
     # L40 diverges above its crossing (20 mph): its speed stands.  L50 diverges below
     # its crossing (8 mph) with a huge finite power, which must not count as reaching
     # 6 W there: its speed is not determined, but 6 W is reached by 16 mph (P = 7.84).
-    monkeypatch.setattr(sw, "batched_metrics", _fake({(40, 20.0): np.nan, (50, 8.0): 1e9}))
+    _patch(monkeypatch, _fake({(40, 20.0): np.nan, (50, 8.0): 1e9}))
     files = _files(tmp_path)
     rc = main(["surface", "m151a1", "--terrain", *files, "--speeds", SPEEDS, "--no-progress"])
     cap = capsys.readouterr()
@@ -113,7 +123,7 @@ def test_surface_prints_good_speeds_and_names_the_diverged_runs(tmp_path, capsys
 def test_a_diverged_refinement_run_leaves_the_row_undetermined(monkeypatch):
     # Every off-grid run on L40 diverges: its bracket 8-12 mph stays, its speed does
     # not; L50's refinement (12-16 mph, root 14) is unaffected.
-    monkeypatch.setattr(sw, "batched_metrics", _fake({}, refine_bad=40))
+    _patch(monkeypatch, _fake({}, refine_bad=40))
     ter = _terrains()
     surf = sl.speed_limit_surface(load_vehicle("m151a1"), [ter[40], ter[50]],
                                   [4.0, 8.0, 12.0, 16.0, 20.0], validate=False)
