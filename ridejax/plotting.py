@@ -369,14 +369,7 @@ def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", 
         plot_obstacle_peaks(obstacles, axes[k])
     name = (ters[0] if ters else obstacles).vehicle_name
     fig.suptitle(title or name, fontsize=11)
-    if path is None:
-        if owned:
-            fig.tight_layout()
-        return fig
-    if owned:
-        fig.tight_layout()
-        return _sl_save(fig, path)
-    return atomic_savefig(fig, path, dpi=120)
+    return _finish(fig, path, owned, dpi=120, fmt=None)
 
 
 # -- tuning (ridejax tune; ridejax.tune) ----------------------------------------------------
