@@ -1,6 +1,42 @@
-"""Test configuration: float64 everywhere (the reference and validation precision)."""
+"""Test configuration: float64 everywhere (the reference and validation precision).
+
+Memory: a module's compiled programs are released when it ends (``jax.clear_caches``),
+so a test process holds one module's programs, not the whole suite's (it grew to 6 GB).
+What a later module compiles again comes from a compilation cache on disk that lives for
+the session (one folder per pytest process), so the release costs a load, not a compile.
+"""
 
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _session_compilation_cache(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("jax-cache")
+    before = {k: getattr(jax.config, k) for k in (
+        "jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")}
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    # Loading a program takes milliseconds; anything slower than that to compile is kept.
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.05)
+    yield folder
+    for k, v in before.items():
+        jax.config.update(k, v)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    yield
+    jax.clear_caches()
+
+
+# The longest file first: under ``-n 2 --dist loadfile`` (the README's command) one worker
+# runs the notebooks while the other works through the rest, instead of the notebooks
+# starting last and running alone.
+_FIRST = ("test_notebooks.py",)
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: item.path.name not in _FIRST)  # stable: order kept within

@@ -49,7 +49,8 @@ def _random_states(vehicle, rng, k):
     return out
 
 
-@pytest.mark.parametrize("name", sorted(VEHICLES))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "tracked6" else n
+                                  for n in sorted(VEHICLES)])  # tracked6: 15 s
 def test_numpy_baseline_rhs_is_vector_field(name):
     # The same equations (generalized_forces) over two backends: only the curve
     # evaluation (segment line vs sum of ramps) and sin/cos (libm vs ridejax's) differ,
@@ -142,6 +143,7 @@ def test_hlo_loop_count_of_a_known_loop():
     assert body["dot"] == 2 * 16 * 3 * 3
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_bench_tiny_reports_every_figure():
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     proc = subprocess.run([sys.executable, "-m", "ridejax.cli", "bench", "--tiny", "--json",

@@ -161,6 +161,7 @@ def test_a_second_process_loads_what_the_first_compiled(two_processes):
     assert any(cache.iterdir())
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_no_cache_flag_and_variable_keep_the_folder_empty(tmp_path):
     for args, env in ((["ride", "--no-cache"], ()), (["ride"], (("RIDEJAX_CACHE", "0"),))):
         cache = tmp_path / f"c{len(env)}"
@@ -169,6 +170,7 @@ def test_no_cache_flag_and_variable_keep_the_folder_empty(tmp_path):
         assert not cache.exists() or not any(cache.iterdir())
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_a_damaged_cache_warns_and_compiles(two_processes, tmp_path):
     cache, first, _ = two_processes
     bad = tmp_path / "bad"
@@ -181,6 +183,7 @@ def test_a_damaged_cache_warns_and_compiles(two_processes, tmp_path):
     assert json.loads(r.stdout)["peak_g"] == json.loads(first.stdout)["peak_g"]
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_an_unwritable_cache_warns_and_compiles(tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("x")

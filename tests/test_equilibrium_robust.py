@@ -149,6 +149,7 @@ def _slow_loading(vehicle, n_ramp=400_000, n_settle=100_000, dt=2e-5):
     return q, float(jnp.max(jnp.abs(force(q))))
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_indeterminate_vehicle_ends_where_slow_loading_does():
     # Six road wheels, loads not fixed by statics.  Front three: falling past 4050 lb at
     # 9 in; rear three: past 3375 lb at 7.5 in.  Loading, the rear three pass their peak,

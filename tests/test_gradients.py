@@ -171,6 +171,7 @@ def _reference_metric_gradients(ref, dt):
                 jnp.concatenate([a, -a]) / G, objectives.DEFAULT_PEAK_TEMPERATURE_G)))
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_grad_matches_casadi_forward_sensitivities(small_bump_case):
     veh, space, road, speed, n, ref = small_bump_case
     f = _figures_fn(veh, space, road, speed, n, EXACT)

@@ -134,6 +134,7 @@ def _three_wheeler():
                     rolling_radius=0.0)
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_indeterminate_vehicle_levels():
     v = _three_wheeler()
     q0, _, _ = static(v)

@@ -150,15 +150,27 @@ def test_reference_trajectory_layout_and_cost():
 # -- the validation matrix --------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def matrix(tmp_path_factory):
+# The default suite runs the matrix at the middle speed of each vehicle (3 x 4 runs, the
+# CVODES reference being most of the cost); the whole 3 x 4 x 3 matrix is ``-m slow``.
+# Notebook 01 (run by the default suite too) checks the jeep's whole row at all speeds.
+CI_SPEEDS_MPH = {name: (speeds[len(speeds) // 2],) for name, speeds in SPEEDS_MPH.items()}
+
+
+def _matrix(speeds, tmp_path_factory):
     terrains = matrix_terrains()
     out = {}
     for name, make in VEHICLES.items():
-        out[name] = R.compare_paths(make(), terrains, SPEEDS_MPH[name])
+        out[name] = R.compare_paths(make(), terrains, speeds[name])
     path = tmp_path_factory.mktemp("matrix") / "matrix.json"
     path.write_text(json.dumps(out))
     return out, path
+
+
+@pytest.fixture(scope="module", params=["middle speed", pytest.param("all speeds",
+                                                                    marks=pytest.mark.slow)])
+def matrix(request, tmp_path_factory):
+    speeds = CI_SPEEDS_MPH if request.param == "middle speed" else SPEEDS_MPH
+    return (*_matrix(speeds, tmp_path_factory), speeds)
 
 
 def _check(rows, key, tol):
@@ -177,7 +189,7 @@ def _check(rows, key, tol):
 @pytest.mark.parametrize("name", list(VEHICLES))
 def test_matrix_exact_path_agrees_with_reference(matrix, name):
     rows = matrix[0][name]
-    assert len(rows) == 12
+    assert len(rows) == 4 * len(matrix[2][name])
     assert _check(rows, "exact", EXACT_TOL) == []
 
 
@@ -194,6 +206,7 @@ def test_matrix_runs_are_not_trivial(matrix):
                 assert r["ref"]["peak_g"] > 0.05 and r["ref"]["absorbed_power_w"] > 1e-3
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_every_shipped_terrain_ride_reference_equals_ride():
     """``ridejax ride --reference`` vs ``ridejax ride``: built-in jeep, 10 mph, catalog."""
     from ridejax.run import load_vehicle, ride
@@ -252,6 +265,7 @@ def test_jax_path_converges_at_fourth_order():
     assert 3.5 < fit < 4.5
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_smoothed_path_converges_to_exact_as_width_goes_to_zero():
     veh = jeep()
     road = make_road(veh, load_terrain("ROUND6"))

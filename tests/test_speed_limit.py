@@ -81,6 +81,7 @@ def test_bwheels_stops_after_ten_speeds_or_past_the_final_one():
         sl.bwheels_speeds(5, 2.5, 4)
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_bwheels_batched_gives_the_same_table(six_inch):
     b = sl.bwheels(VEH, 6.0, V0, DV, 40.0, batched=True, validate=False)
     assert b.stop_reason == six_inch.stop_reason
@@ -161,6 +162,7 @@ def test_obstacle_surface_matches_bwheels(six_inch):
 # -- implicit-function-theorem gradient of the limiting speed -------------------------------
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_limit_speed_gradient_matches_finite_differences_of_the_resolved_speed():
     """dv*/dp by the IFT against central differences of v* re-solved at p +/- h.
 

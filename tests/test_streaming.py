@@ -26,8 +26,9 @@ RTOL = 1e-11
 
 @pytest.mark.parametrize("make, terrain, mph", [
     (lambda: ridejax.load_vehicle("m151a1"), "BUMPS3", 10.0),
-    (vehicles.tracked6, "ROUND6", 8.3),  # sprocket, six wheels
-    (vehicles.truck_tandem_hitch, None, 12.7),  # tandems and the hitch
+    # sprocket, six wheels; tandems and the hitch: 44 s and 29 s, so in the slow set
+    pytest.param(vehicles.tracked6, "ROUND6", 8.3, marks=pytest.mark.slow),
+    pytest.param(vehicles.truck_tandem_hitch, None, 12.7, marks=pytest.mark.slow),
 ])
 def test_streaming_equals_the_stored_run(make, terrain, mph):
     veh = make()
@@ -62,6 +63,7 @@ def test_every_dof_is_checked_not_only_the_driver():
     assert float(got["first_bad_time_s"]) == float(want.first_bad_time_s)
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_gradient_equals_the_stored_runs_gradient():
     # Reverse mode through the in-loop filter against reverse mode through the stored
     # signal and the offline filter, both with respect to every spring and damper knot.

@@ -4,11 +4,16 @@ Notebook 02 tunes the Appendix I jeep's dampers for minimum mean absorbed power 
 random terrains (reduced here to 2 terrains x 2 speeds, 6 steps) and must show the
 improvement on the exact reference path; this checks the same run outside Jupyter, and
 that the tuned vehicle file reads back to the design the tuning found.
+
+Marked slow: notebook 02 runs this same quick tuning in CI (``tests/test_notebooks.py``)
+and asserts the fall of the objective, the bounds and the 5 % on the reference path, so
+in the default suite it would be the same minute twice.
 """
 
 import sys
 
 import numpy as np
+import pytest
 
 import ridejax
 from helpers import REPO
@@ -17,6 +22,7 @@ sys.path.insert(0, str(REPO / "studies"))
 from nbtools import reference_powers, tune_jeep_dampers  # noqa: E402
 
 
+@pytest.mark.slow
 def test_damper_tuning_study_quick(tmp_path):
     study = tune_jeep_dampers("quick", out=tmp_path)
     res, tuned = study["result"], study["tuned"]

@@ -175,6 +175,7 @@ print(json.dumps({"n_devices": res.n_devices,
 """
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_two_forced_cpu_devices_give_the_numbers_of_one(grid):
     # The flag must be set before JAX initialises: hence a fresh interpreter.  The
     # child runs the same grid as the `grid` fixture (same terrains, speeds, chunks).

@@ -222,6 +222,7 @@ def tuned():
     return veh, space, runs, bounds, res
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_tuned_objective_decreases_and_history_is_true(tuned):
     veh, space, runs, bounds, res = tuned
     f = res.history.objective
@@ -300,6 +301,7 @@ def test_tune_refuses_a_tuned_vehicle_outside_the_physical_range(tuned):
     assert "would add energy" in str(e.value)
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_cli_tune_writes_a_vehicle(tmp_path, capsys):
     write_terrain(_rough(seed=3, length_ft=20.0), tmp_path / "rough.ter")
     out = tmp_path / "tuned.veh"

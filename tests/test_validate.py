@@ -591,6 +591,7 @@ def test_run_status_vmaps_and_failures_name_the_run():
     assert got[0][2].startswith("10 mph: a non-finite")
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_real_divergence_is_caught_with_its_time(veh):
     # The jeep's fastest mode at static is 52.8 /s (the hand model above): at dt = 0.1 s,
     # |lambda| dt = 5.3 and RK4's amplification |R(5.3 i)| = |1 + z + ... + z^4/24| ~ 28
@@ -625,6 +626,7 @@ def test_ride_raises_instead_of_returning_nan(veh):
     assert "diverged at t =" in str(ei.value) and ei.value.time_s > 0
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_batch_keeps_good_runs_and_flags_the_bad_one(veh):
     good = Terrain(np.zeros(120), INCH)
     z = np.zeros(120)
@@ -873,8 +875,11 @@ def test_cli_ctrl_c_exits_130():
         "sys.exit(main(['ride']))\n"
     )
     env = {k: v for k, v in os.environ.items() if k != "PYTEST_CURRENT_TEST"}
+    # A child inherits an ignored SIGINT (pytest-xdist workers ignore it), and Python
+    # then keeps ignoring it: give the child a terminal's default, as a user's shell does.
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=REPO,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         assert proc.stdout.readline().strip() == "ready"
         proc.send_signal(signal.SIGINT)
