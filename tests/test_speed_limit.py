@@ -159,6 +159,29 @@ def test_obstacle_surface_matches_bwheels(six_inch):
     assert plan.evaluate([0], [v * MPH])["peak_g"][0] == pytest.approx(2.5, abs=1e-3)
 
 
+def test_obstacle_crossing_is_the_surfaces_refined_speed(six_inch, capsys):
+    """``obstacle --crossing`` and ``surface --obstacle-heights`` answer one question once.
+
+    Both refine the same bracket with the same kernel to ``xtol`` = 0.001 mph (the
+    command's default), so they agree to that; the interpolated estimate (``--no-refine``)
+    is a different number, the secant between the two runs.
+    """
+    from ridejax.cli import main
+
+    speeds = f"{V0}:{DV}:40"
+    assert main(["obstacle", "m151a1", "--height", "6", "--speeds", speeds, "--crossing",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["limit_speed_refined"] is True
+    s = sl.obstacle_surface(VEH, [6.0], six_inch.speeds_mph, xtol_mph=1e-3, validate=False)
+    assert out["limit_speed_mph"] == pytest.approx(s.crossings.speed_mph[0], abs=1e-3)
+    assert main(["obstacle", "m151a1", "--height", "6", "--speeds", speeds, "--crossing",
+                 "--no-refine", "--json"]) == 0
+    interp = json.loads(capsys.readouterr().out)
+    assert interp["limit_speed_refined"] is False
+    assert interp["limit_speed_mph"] == pytest.approx(six_inch.crossing.speed_mph[0], rel=1e-12)
+
+
 # -- implicit-function-theorem gradient of the limiting speed -------------------------------
 
 

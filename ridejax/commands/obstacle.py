@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
@@ -38,10 +39,13 @@ def add_parser(sub):
     p.add_argument("--batched", action="store_true",
                    help="run every speed at once in one batch (same table)")
     p.add_argument("--crossing", action="store_true",
-                   help="also report the limit speed, interpolated between the runs "
-                        "either side of it")
-    p.add_argument("--refine", action="store_true",
-                   help="with --crossing: refine that speed by re-simulating (regula falsi)")
+                   help="also report the limit speed: bracketed by the runs either side "
+                        "of it, then refined by re-simulation to 0.001 mph, as "
+                        "`ridejax surface` does (one question, one answer)")
+    p.add_argument("--no-refine", action="store_true",
+                   help="with --crossing: report the interpolation between the two runs "
+                        "instead (no re-simulation)")
+    p.add_argument("--refine", action="store_true", help=argparse.SUPPRESS)  # the default now
     p.add_argument("--out", help="record file (.npz) for --final 0 (default obstacle.npz)")
     p.add_argument("--dt", type=float, default=None,
                    help="step, s (default: chosen as for ride, 0.001 for ordinary vehicles)")
@@ -114,7 +118,7 @@ def run(args) -> int:
               "diverged (non-finite acceleration)", file=sys.stderr)
         return 3
     cr = res.crossing
-    if args.crossing and args.refine and cr.status[0] == REACHED:
+    if args.crossing and not args.no_refine and cr.status[0] == REACHED:
         plan = Plan(vehicle, [res.terrain], min_speed_mph=float(res.speeds_mph[0]), dt=res.dt,
                     chunk_size=1, max_batch=1)
         k = int(np.searchsorted(res.speeds_mph, cr.bracket_mph[0, 1]))
