@@ -529,9 +529,46 @@ class LimitSurface:
 
         return surface_html(self)
 
+    def envelope_mph(self) -> np.ndarray | None:
+        """Obstacle surfaces: the lowest limiting speed over every obstacle up to each
+        row's height, mph (None for terrain surfaces).
+
+        The peak over a semicircle need not grow with its height at a given speed (a
+        taller semicircle is also longer, its radius being its height, so it rises more
+        slowly), so the 2.5 g speed over 12 in can be above the one over 10 in.  A mobility model that
+        asks for a speed that holds for every obstacle up to a height wants this running
+        minimum.  NaN where a lower obstacle's limit is unknown (reached below the lowest
+        speed, or not determined); +inf where no obstacle up to that height reaches it.
+        """
+        if self.heights_in is None:
+            return None
+        c = self.crossings
+        order = np.argsort(self.heights_in, kind="stable")
+        out = np.empty(len(order))
+        low = math.inf
+        for i in order:
+            st = c.status[i]
+            v = (float(c.speed_mph[i]) if st == REACHED
+                 else math.inf if st == NOT_REACHED else math.nan)
+            low = min(low, v) if not math.isnan(low) and not math.isnan(v) else math.nan
+            out[i] = low
+        return out
+
+    def non_monotone_heights(self) -> list[tuple[float, float, float, float]]:
+        """``(lower_in, its_mph, higher_in, its_mph)`` for each taller obstacle whose
+        limiting speed is above a shorter one's (both reached); empty if none."""
+        if self.heights_in is None:
+            return []
+        c = self.crossings
+        got = sorted((float(self.heights_in[i]), float(c.speed_mph[i]))
+                     for i in range(len(c.status)) if c.status[i] == REACHED)
+        return [(h0, v0, h1, v1) for k, (h0, v0) in enumerate(got) for h1, v1 in got[k + 1:]
+                if h1 > h0 and v1 > v0]
+
     def to_json(self) -> dict:
         """Every grid value and every limiting speed, with units in the keys."""
         g, c = self.grid, self.crossings
+        env = self.envelope_mph()
         rows = []
         for i, name in enumerate(g.names):
             row = {
@@ -547,6 +584,8 @@ class LimitSurface:
             }
             if self.heights_in is not None:
                 row["height_in"] = float(self.heights_in[i])
+                e = float(env[i])
+                row["envelope_speed_mph"] = e if math.isfinite(e) else None
             for k, v in g.values.items():
                 row[k] = [_num(x) for x in v[i]]
             rows.append(row)

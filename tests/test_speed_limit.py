@@ -182,6 +182,33 @@ def test_obstacle_crossing_is_the_surfaces_refined_speed(six_inch, capsys):
     assert interp["limit_speed_mph"] == pytest.approx(six_inch.crossing.speed_mph[0], rel=1e-12)
 
 
+def test_obstacle_envelope_is_the_running_minimum_over_heights(capsys):
+    """Hand-made limits, heights out of order: 12 in above 10 in (the issue's case)."""
+    from ridejax.commands.surface import _limit_table
+
+    heights = np.array([12.0, 2.0, 10.0, 6.0])
+    st = [sl.REACHED, sl.NOT_REACHED, sl.REACHED, sl.REACHED]
+    v = np.array([4.68, np.nan, 4.11, 6.0])
+    nan2 = np.full((4, 2), np.nan)
+    cr = sl.Crossings("peak_g", 2.5, st, nan2, v.copy(), v.copy(), refined=True)
+
+    class _Grid:  # what the table reads of a grid
+        names = ["H12", "H2", "H10", "H6"]
+        speeds_mph = np.array([2.0, 20.0])
+
+    surf = sl.LimitSurface("JEEP", "obstacle", _Grid(), cr, heights_in=heights)
+    # Sorted by height: 2 (none), 6 (6.0), 10 (4.11), 12 (4.68 -> 4.11 over 10 in).
+    np.testing.assert_array_equal(surf.envelope_mph(), [4.11, np.inf, 4.11, 6.0])
+    assert surf.non_monotone_heights() == [(10.0, 4.11, 12.0, 4.68)]
+    text = _limit_table(surf, "G", "OBSTACLE")
+    assert "not monotone in height (12 IN at 4.68 MPH is above 10 IN at 4.11 MPH)" in text
+    assert "2 IN not reached, 6 IN 6.00, 10 IN 4.11, 12 IN 4.11" in text
+    # A lower obstacle whose limit is unknown makes every taller one's envelope unknown.
+    cr.status[3] = sl.BELOW_LOWEST
+    assert np.isnan(surf.envelope_mph()[[0, 2, 3]]).all()
+    assert sl.LimitSurface("JEEP", "terrain", _Grid(), cr).envelope_mph() is None
+
+
 # -- implicit-function-theorem gradient of the limiting speed -------------------------------
 
 

@@ -177,7 +177,25 @@ def _limit_table(surface, unit: str, what: str) -> str:
         tag = (f"{surface.heights_in[i]:g} IN" if surface.heights_in is not None
                else f"{g.rms_in[i]:.2f} IN RMS")
         lines.append(f"  {name:<10} {tag:>12}   {c.describe(i, lo, hi, unit)}")
+    pairs = surface.non_monotone_heights()
+    if pairs:
+        env = surface.envelope_mph()
+        said = ", ".join(f"{h1:g} IN at {v1:.2f} MPH is above {h0:g} IN at {v0:.2f} MPH"
+                         for h0, v0, h1, v1 in pairs)
+        lines.append(f"  note: not monotone in height ({said}): each row is the first "
+                     f"speed at which the peak over that obstacle reaches {c.limit:g} {unit}; "
+                     "a taller semicircle is also longer (its radius is its height), so at one speed it "
+                     "rises more slowly and its peak need not be higher.")
+        lines.append("  lowest speed over every obstacle up to each height (MPH): "
+                     + ", ".join(f"{h:g} IN {_envelope_word(e)}" for h, e in
+                                 sorted(zip(surface.heights_in, env, strict=True))))
     return "\n".join(lines)
+
+
+def _envelope_word(e: float) -> str:
+    import math
+
+    return "not reached" if e == math.inf else "unknown" if math.isnan(e) else f"{e:.2f}"
 
 
 def _batch_note(surface) -> str:
