@@ -164,3 +164,48 @@ def _rows_in_space_order(space, rep):
                 else:
                     flat[f"{wheel} {curve} {part}"] = entry
     return [flat[n] for n in space.names]
+
+
+def test_sensitivity_table_is_in_the_cards_units(monkeypatch, capsys):
+    """The table shows what BCRET asked for (in, in/s, lb/in, lb-s/in) unless --units ft.
+
+    The report is hand-made (the model's units: ft, ft/s, lb/ft, lb-s/ft), so the shown
+    numbers follow from 1 ft = 12 in alone: a deflection of 0.25 ft is 3 in, and a
+    derivative of 12 W/ft is 1 W/in; a slope of 1200 lb/ft is 100 lb/in and its
+    derivative 1e-3 W/(lb/ft) is 1.2e-2 W/(lb/in).  Effects (W, g) do not change.
+    """
+    import ridejax.tune as tune_mod
+    from ridejax.cli import main
+
+    pk = {"peak_g": 0.5, "time_s": 1.0, "smooth_peak_g": 0.505, "temperature_g": 0.01,
+          "smooth_excess": 0.01, "runner_up_index": None}
+
+    def row(name, unit, value, d, typ, rank):
+        return {"name": name, "unit": unit, "value": value, "d_absorbed_power_w": d,
+                "d_peak_g": d, "d_smooth_peak_g": d, "d_peak_g_30hz": d,
+                "typical_change": typ, "direction": "both", "effect_w": d * typ,
+                "effect_g": d * typ, "peak_may_jump": False, "rank": rank}
+
+    rep = {"absorbed_power_w": 1.0, "peak": pk, "peak_30hz": pk,
+           "smoothing": {"deflection": 0.01, "rate": 0.01, "force": 1.0},
+           "ranking": "ranked by effect", "held": [],
+           "rows": [row("wheel 1 spring deflection[2]", "ft", 0.25, 12.0, 0.01, 1),
+                    row("wheel 1 spring final slope", "lb/ft", 1200.0, 1e-3, 10.0, 2)]}
+    monkeypatch.setattr(tune_mod, "sensitivities", lambda *a, **k: rep)
+    monkeypatch.setattr("ridejax.commands._shared.run_steps", lambda *a, **k: None)
+
+    def table(*extra):
+        """Rank -> the fields after the 30-column parameter name."""
+        assert main(["sensitivity", "m151a1", "BUMPS3", *extra]) == 0
+        out = capsys.readouterr().out
+        rows = {ln[:4].strip(): ln[37:].split() for ln in out.splitlines()
+                if ln[:4].strip() in ("1", "2")}
+        return rows, out
+
+    rows, out = table()
+    assert rows["1"][:4] == ["3", "in", "1.0000e+00", "1.0000e+00"], rows
+    assert rows["2"][:3] == ["100", "lb/in", "1.2000e-02"], rows
+    assert "UNITS: the BCRET cards'" in out
+    rows, out = table("--units", "ft")
+    assert rows["1"][:3] == ["0.25", "ft", "1.2000e+01"], rows
+    assert rows["2"][:3] == ["1200", "lb/ft", "1.0000e-03"], rows

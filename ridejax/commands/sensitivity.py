@@ -61,9 +61,26 @@ def add_parser(sub):
     p.add_argument("--limit", default=None,
                    help="the surface gradient: d(limit speed)/d(parameter) for each "
                         "course, e.g. 6W (absorbed power)")
+    p.add_argument("--units", choices=("in", "ft"), default="in",
+                   help="units of the table: in (default; those of the BCRET cards and "
+                        "questions: in, in/s, lb/in, lb-s/in) or ft (the model's: ft, "
+                        "ft/s, lb/ft, lb-s/ft).  --json is always in the model's units")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object keyed by wheel, curve and breakpoint")
     return p
+
+
+# Model unit -> (card unit, card units per model unit): a value in the model's unit times
+# the factor is the value in the card's; a derivative per model unit divided by it.
+CARD_UNITS = {"ft": ("in", 12.0), "ft/s": ("in/s", 12.0), "lb/ft": ("lb/in", 1 / 12.0),
+              "lb-s/ft": ("lb-s/in", 1 / 12.0), "lb": ("lb", 1.0)}
+
+
+def _in_units(row: dict, units: str) -> tuple[str, float]:
+    """``(unit, factor)`` to show ``row`` in: the model's or the cards' (see CARD_UNITS)."""
+    if units == "ft":
+        return row["unit"], 1.0
+    return CARD_UNITS.get(row["unit"], (row["unit"], 1.0))
 
 
 def _keyed(rows) -> dict:
@@ -146,12 +163,16 @@ def run(args) -> int:
         mark = "*" if r["peak_may_jump"] else " "
         jumps |= r["peak_may_jump"]
         way = {"both": "+-", "increase": "+", "decrease": "-"}[r["direction"]]
-        print(f"{r['rank']:>4}  {r['name']:<30} {r['value']:>10.5g} {r['unit']:<8} "
-              f"{r['d_absorbed_power_w']:>12.4e} {r['d_peak_g']:>12.4e} "
-              f"{r['d_smooth_peak_g']:>11.3e} {r['d_peak_g_30hz']:>11.3e} "
-              f"{r['typical_change']:>9.4g} {way:<4} {r['effect_w']:>+9.4f} "
+        unit, k = _in_units(r, args.units)
+        print(f"{r['rank']:>4}  {r['name']:<30} {r['value'] * k:>10.5g} {unit:<8} "
+              f"{r['d_absorbed_power_w'] / k:>12.4e} {r['d_peak_g'] / k:>12.4e} "
+              f"{r['d_smooth_peak_g'] / k:>11.3e} {r['d_peak_g_30hz'] / k:>11.3e} "
+              f"{r['typical_change'] * k:>9.4g} {way:<4} {r['effect_w']:>+9.4f} "
               f"{r['effect_g']:>+9.4f}{mark}")
-    print("\nWAY: the directions a typical change may go and stay a valid vehicle "
+    which = ("the BCRET cards' (in, in/s, lb/in, lb-s/in)" if args.units == "in"
+             else "the model's (ft, ft/s, lb/ft, lb-s/ft)")
+    print(f"\nUNITS: {which}; VALUE, TYPICAL and the derivatives per UNIT (--units in|ft).")
+    print("WAY: the directions a typical change may go and stay a valid vehicle "
           "(+ only: the value sits on a bound).")
     if jumps:
         print("*: one typical change of this parameter closes the gap to the next local "
