@@ -28,9 +28,9 @@ mutants that keep the file's structure reuse one compiled run.  A terrain mutant
 driven over a window of the profile that starts a few feet before its first mutated
 card, so the run crosses the damage.
 
-Case counts: ``FUZZ_CASES`` per test, 3,100 in all (``derandomize=True``: the same
-cases on every CI run, no example database; about 1.5 minutes).  A longer, random
-search::
+Case counts: ``FUZZ_CASES`` per test, 3,100 in all; the default suite runs 40 % of
+them (``derandomize=True``: the same 1,240 cases on every CI run, no example database;
+about 40 s), ``HYPOTHESIS_PROFILE=full`` all 3,100.  A longer, random search::
 
     HYPOTHESIS_PROFILE=long python3 -m pytest tests/test_fuzz.py
 
@@ -78,7 +78,10 @@ TERRAIN_TEXTS = {p.stem: p.read_text() for p in sorted((REPO / "terrains").glob(
 SPEC_TEXT = (REPO / "ridejax" / "data" / "m151a1.toml").read_text()
 
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
-SCALE = {"ci": 1.0, "long": 10.0, "quick": 0.1}.get(PROFILE, 1.0)
+# "ci" (the default suite) runs 40 % of the cases below, 1,240 fixed ones; "full" all
+# 3,100; "long" ten times that with fresh seeds.  The cases are fixed (derandomized), so
+# CI sees the same 1,240 every run.
+SCALE = {"ci": 0.4, "full": 1.0, "long": 10.0, "quick": 0.1}.get(PROFILE, 0.4)
 FUZZ_CASES = {"vehicle": 500, "vehicle_digits": 300, "terrain": 500, "terrain_digits": 250,
               "spec": 350, "other": 300, "signal": 150, "record": 150, "record_arrays": 150,
               "options": 300, "outputs": 150}

@@ -150,27 +150,18 @@ def test_reference_trajectory_layout_and_cost():
 # -- the validation matrix --------------------------------------------------------------
 
 
-# The default suite runs the matrix at the middle speed of each vehicle (3 x 4 runs, the
-# CVODES reference being most of the cost); the whole 3 x 4 x 3 matrix is ``-m slow``.
-# Notebook 01 (run by the default suite too) checks the jeep's whole row at all speeds.
-CI_SPEEDS_MPH = {name: (speeds[len(speeds) // 2],) for name, speeds in SPEEDS_MPH.items()}
-
-
-def _matrix(speeds, tmp_path_factory):
+# The whole matrix is in the slow set (its compiles and 36 CVODES runs are ~2.5 minutes
+# on 2 cores); the default suite checks the jeep's row, all 4 courses x 3 speeds with the
+# same tolerances, in notebook 01 (tests/test_notebooks.py).
+@pytest.fixture(scope="module")
+def matrix(tmp_path_factory):
     terrains = matrix_terrains()
     out = {}
     for name, make in VEHICLES.items():
-        out[name] = R.compare_paths(make(), terrains, speeds[name])
+        out[name] = R.compare_paths(make(), terrains, SPEEDS_MPH[name])
     path = tmp_path_factory.mktemp("matrix") / "matrix.json"
     path.write_text(json.dumps(out))
     return out, path
-
-
-@pytest.fixture(scope="module", params=["middle speed", pytest.param("all speeds",
-                                                                    marks=pytest.mark.slow)])
-def matrix(request, tmp_path_factory):
-    speeds = CI_SPEEDS_MPH if request.param == "middle speed" else SPEEDS_MPH
-    return (*_matrix(speeds, tmp_path_factory), speeds)
 
 
 def _check(rows, key, tol):
@@ -186,18 +177,21 @@ def _check(rows, key, tol):
     return bad
 
 
+@pytest.mark.slow  # the whole matrix: see the fixture
 @pytest.mark.parametrize("name", list(VEHICLES))
 def test_matrix_exact_path_agrees_with_reference(matrix, name):
     rows = matrix[0][name]
-    assert len(rows) == 4 * len(matrix[2][name])
+    assert len(rows) == 12
     assert _check(rows, "exact", EXACT_TOL) == []
 
 
+@pytest.mark.slow  # the whole matrix: see the fixture
 @pytest.mark.parametrize("name", list(VEHICLES))
 def test_matrix_smoothed_path_agrees_with_reference(matrix, name):
     assert _check(matrix[0][name], "smooth", SMOOTH_TOL) == []
 
 
+@pytest.mark.slow  # the whole matrix: see the fixture
 def test_matrix_runs_are_not_trivial(matrix):
     """Every non-level run moves the vehicle (the comparisons above are not of zeros)."""
     for rows in matrix[0].values():

@@ -234,6 +234,7 @@ def test_tuned_objective_decreases_and_history_is_true(tuned):
     assert check.absorbed_power_w == pytest.approx(f[-1], rel=1e-10)
 
 
+@pytest.mark.slow  # the tuned fixture is a 6-step tune (notebook 02 tunes in the default suite)
 def test_every_iterate_satisfies_the_bounds_exactly(tuned):
     veh, space, runs, bounds, res = tuned
     active = 0
@@ -244,6 +245,7 @@ def test_every_iterate_satisfies_the_bounds_exactly(tuned):
     assert active >= 1
 
 
+@pytest.mark.slow  # the tuned fixture is a 6-step tune (notebook 02 tunes in the default suite)
 def test_tuned_vehicle_file_reads_back(tuned, tmp_path):
     from ridejax.cards import write_vehicle
 
@@ -256,6 +258,7 @@ def test_tuned_vehicle_file_reads_back(tuned, tmp_path):
     assert np.all(np.abs(back - p) <= 1e-5 * space.typical_change(veh))
 
 
+@pytest.mark.slow  # the tuned fixture is a 6-step tune (notebook 02 tunes in the default suite)
 def test_ipopt_reuses_the_kernel_and_keeps_bounds(tuned):
     veh, space, runs, bounds, res = tuned
     res2 = tune(veh, space, runs, steps=3, bounds=bounds, method="ipopt", progress=False)
@@ -277,6 +280,7 @@ def test_tune_refuses_a_bad_starting_vehicle():
     assert e.value.file == "starting vehicle" and e.value.field == "wheel 1 damper"
 
 
+@pytest.mark.slow  # the tuned fixture is a 6-step tune (notebook 02 tunes in the default suite)
 def test_tune_refuses_a_tuned_vehicle_outside_the_physical_range(tuned):
     """Bounds loose enough to let the design leave the physical range: the tuned vehicle
     is refused by name, not returned.  An optimizer that ignores the gradient and moves
