@@ -242,6 +242,13 @@ def simulate(
     if _concrete((vehicle, road, speed)):
         return _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save)
     run = _setup(vehicle, road, speed, dt, smoothing, n_steps)
+    if checkpoint == "adjoint":
+        from .adjoint import adjoint_samples, supported
+
+        if supported(vehicle):
+            return _trajectory(run, adjoint_samples(run, run.n_steps, save), run.n_steps, dt,
+                               save)
+        checkpoint = True
     _, _, out = run_block(run, run.carry, 0, run.n_steps, save, checkpoint=checkpoint,
                           unroll=unroll)
     return _trajectory(run, out, run.n_steps, dt, save)
@@ -413,6 +420,11 @@ class _Run(NamedTuple):
     speed: Array
     static_residual: Array
     static: tuple  # (q_static, residual) of the static solve
+    pveh: object = None  # the vehicle with its curves prepared (curves._prepared)
+    make_step: Callable | None = None  # make_step(pveh, stages=False) -> step
+    inv_m: Array | None = None
+    ops: JaxOps | None = None
+    dt: float | None = None
 
 
 def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
@@ -462,45 +474,56 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
     pveh = jax.tree.map(lambda c: _prepared(c) if isinstance(c, PiecewiseLinear) else c,
                         vehicle, is_leaf=lambda c: isinstance(c, PiecewiseLinear))
 
-    def accel(q, v, r, trig=None):
-        trig = _trig(q, pveh, ops) if trig is None else trig
-        return unstack(_forces(q, v, r, pveh, ref, ops, trig) * inv_m)
+    def make_step(pveh, stages: bool = False):
+        # The RK4 step over the prepared vehicle ``pveh`` (the discrete adjoint of
+        # ridejax.adjoint rebuilds it from its own curve inputs).  ``stages=True``
+        # also returns the stage states and the roads each stage saw.
+        def accel(q, v, r, trig=None):
+            trig = _trig(q, pveh, ops) if trig is None else trig
+            return unstack(_forces(q, v, r, pveh, ref, ops, trig) * inv_m)
 
-    def axpy(y, x, h):
-        return tuple(yi + h * xi for yi, xi in zip(y, x, strict=True))
+        def axpy(y, x, h):
+            return tuple(yi + h * xi for yi, xi in zip(y, x, strict=True))
 
-    def stage(q, v):
-        qv = ops.group(q + v)
-        return qv[:nd], qv[nd:]
+        def stage(q, v):
+            qv = ops.group(q + v)
+            return qv[:nd], qv[nd:]
 
-    def rk4_sum(y, k1, k2, k3, k4):
-        return tuple(yi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-                     for yi, a, b, c, d in zip(y, k1, k2, k3, k4, strict=True))
+        def rk4_sum(y, k1, k2, k3, k4):
+            return tuple(yi + (dt / 6.0) * (a + 2.0 * b + 2.0 * c + d)
+                         for yi, a, b, c, d in zip(y, k1, k2, k3, k4, strict=True))
 
-    def step(carry, k):
-        # The state is a tuple of per-dof scalars (batched: per-dof (B,) vectors, batch
-        # minor, so every update vectorizes across runs); measured faster than (ndof,)
-        # arrays once the forces are grouped (see JaxOps.group).  The road at the end
-        # of this step is the next step's start, so it rides in the carry; the midpoint
-        # and end are looked up here (two gathers per wheel), which measured faster
-        # under vmap than precomputed (n, B, N) input sequences, and keeps memory O(B).
-        q, v, r0 = carry
-        rm = _road_at(vehicle, wheels, ground, speed, 2 * k + 1, dt, zeros)
-        r1 = _road_at(vehicle, wheels, ground, speed, 2 * k + 2, dt, zeros)
-        trig0 = _trig(q, pveh, ops)  # shared with the driver's acceleration
-        a0 = accel(q, v, r0, trig0)
-        q2, v2 = stage(axpy(q, v, 0.5 * dt), axpy(v, a0, 0.5 * dt))
-        a2 = accel(q2, v2, rm)
-        q3, v3 = stage(axpy(q, v2, 0.5 * dt), axpy(v, a2, 0.5 * dt))
-        a3 = accel(q3, v3, rm)
-        q4, v4 = stage(axpy(q, v3, dt), axpy(v, a3, dt))
-        a4 = accel(q4, v4, r1)
-        q_next, v_next = rk4_sum(q, v, v2, v3, v4), rk4_sum(v, a0, a2, a3, a4)
-        driver = _point_acceleration(*trig0[0], v[1], a0[0], a0[1], xd, yd)
-        return (q_next, v_next, r1), (q, v, a0, driver, r0)
+        def step(carry, k):
+            # The state is a tuple of per-dof scalars (batched: per-dof (B,) vectors, batch
+            # minor, so every update vectorizes across runs); measured faster than (ndof,)
+            # arrays once the forces are grouped (see JaxOps.group).  The road at the end
+            # of this step is the next step's start, so it rides in the carry; the midpoint
+            # and end are looked up here (two gathers per wheel), which measured faster
+            # under vmap than precomputed (n, B, N) input sequences, and keeps memory O(B).
+            q, v, r0 = carry
+            rm = _road_at(vehicle, wheels, ground, speed, 2 * k + 1, dt, zeros)
+            r1 = _road_at(vehicle, wheels, ground, speed, 2 * k + 2, dt, zeros)
+            trig0 = _trig(q, pveh, ops)  # shared with the driver's acceleration
+            a0 = accel(q, v, r0, trig0)
+            q2, v2 = stage(axpy(q, v, 0.5 * dt), axpy(v, a0, 0.5 * dt))
+            a2 = accel(q2, v2, rm)
+            q3, v3 = stage(axpy(q, v2, 0.5 * dt), axpy(v, a2, 0.5 * dt))
+            a3 = accel(q3, v3, rm)
+            q4, v4 = stage(axpy(q, v3, dt), axpy(v, a3, dt))
+            a4 = accel(q4, v4, r1)
+            q_next, v_next = rk4_sum(q, v, v2, v3, v4), rk4_sum(v, a0, a2, a3, a4)
+            driver = _point_acceleration(*trig0[0], v[1], a0[0], a0[1], xd, yd)
+            if stages:
+                return ((q_next, v_next, r1), (q, v, a0, driver, r0),
+                        ((q, v, r0), (q2, v2, rm), (q3, v3, rm), (q4, v4, r1)))
+            return (q_next, v_next, r1), (q, v, a0, driver, r0)
 
+        return step
+
+    step = make_step(pveh)
     r_first = _road_at(vehicle, wheels, ground, speed, 0, dt, zeros)
     carry = (tuple(q0[i] for i in range(nd)), (zeros,) * nd, r_first)
     return _Run(carry=carry, step=step, n_steps=None if n_steps is None else int(n_steps),
                 length_of_run=run_length(vehicle, road, speed), speed=speed,
-                static_residual=residual, static=(q_static, residual))
+                static_residual=residual, static=(q_static, residual), pveh=pveh,
+                make_step=make_step, inv_m=inv_m, ops=ops, dt=float(dt))
