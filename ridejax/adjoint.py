@@ -38,11 +38,16 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from .curves import _Prepared, smooth_ramp, smooth_step
-from .dynamics import sincos
+from .dynamics import sincos, unstack
 
 __all__ = ["supported", "adjoint_samples"]
+
+import os as _os
+_LAYERS = {k: False for k in _os.environ.get('RIDEJAX_ADJ_OFF', '').split(',') if k}
 
 
 def supported(vehicle) -> bool:
@@ -60,6 +65,23 @@ def _prepared_ok(pveh) -> bool:
         if not all(isinstance(c, _Prepared) for c in curves):
             return False
     return True
+
+
+def _grp(tree):
+    """``tree``'s (scalar) leaves evaluated together once: a fusion barrier for XLA.
+
+    Without it XLA fuses each intermediate into every consumer and recomputes it (the
+    reverse pass's cotangents each feed several others): 35 000 operations per step
+    instead of ~2 000.  See :meth:`ridejax.dynamics.JaxOps.group`.
+    """
+    leaves, tdef = jax.tree.flatten(tree)
+    if not leaves:
+        return tree
+    leaves = [jnp.asarray(x, dtype=float) for x in leaves]
+    if _LAYERS.get('stack', True):
+        out = jax.lax.optimization_barrier(jnp.stack(jnp.broadcast_arrays(*leaves)))
+        return jax.tree.unflatten(tdef, list(unstack(out)))
+    return jax.tree.unflatten(tdef, list(jax.lax.optimization_barrier(leaves)))
 
 
 def _ramp_d(u, w: float):
@@ -113,89 +135,148 @@ def _with_susp(pveh, susp):
     return eqx.tree_at(where, pveh, new)
 
 
-def _stage_vjp(pveh, ops, inv_m, q, v, r, g_a, susp, acc):
-    """Cotangents of ``(q, v)`` (and of the suspension curves, added to ``acc``) for the
-    cotangent ``g_a`` of one stage's accelerations ``forces(q, v, r) / m``."""
+def _pack(arrays):
+    """``arrays`` evaluated together once, behind one fusion barrier (one buffer).
+
+    Without it XLA fuses each intermediate into every consumer and recomputes it (the
+    reverse pass's cotangents each feed several others: 35 000 operations per step
+    instead of ~2 500); with one barrier per scalar, each scalar became its own kernel
+    (~380 per step).  So the stage is written over per-wheel arrays, and each layer's
+    arrays are raveled into one vector for the barrier.
+    """
+    arrays = [jnp.asarray(x, dtype=float) for x in arrays]
+    flat = jax.lax.optimization_barrier(jnp.concatenate([x.ravel() for x in arrays]))
+    out, i = [], 0
+    for x in arrays:
+        out.append(flat[i:i + x.size].reshape(x.shape))
+        i += x.size
+    return out
+
+
+class _Curves(eqx.Module):
+    """One kind of curve (spring, damper, tire spring, tire damper) of every wheel, as
+    arrays: ``(N,)`` constants and ``(N, K)`` knots and slope changes, padded with knots
+    whose slope change is 0 (they add nothing to a value or a slope)."""
+
+    y0: jax.Array
+    slope_lo: jax.Array
+    x0: jax.Array
+    knots: jax.Array
+    dslopes: jax.Array
+    counts: tuple = eqx.field(static=True)  # real knots per wheel; -1: no curve
+
+    @staticmethod
+    def of(curves):
+        k = max([0] + [len(c.knots) for c in curves if c is not None])
+        zero = jnp.zeros(())
+
+        def row(c, field):
+            if c is None:
+                return [zero] * k
+            vals = list(getattr(c, field))
+            return vals + [zero] * (k - len(vals))
+
+        def scal(c, field):
+            return zero if c is None else jnp.asarray(getattr(c, field), dtype=float)
+
+        def mat(field):
+            if k == 0:
+                return jnp.zeros((len(curves), 0))
+            return jnp.stack([jnp.stack(jnp.broadcast_arrays(*row(c, field)))
+                              for c in curves])
+
+        return _Curves(jnp.stack([scal(c, "y0") for c in curves]),
+                       jnp.stack([scal(c, "slope_lo") for c in curves]),
+                       jnp.stack([scal(c, "x0") for c in curves]),
+                       mat("knots"), mat("dslopes"),
+                       tuple(-1 if c is None else len(c.knots) for c in curves))
+
+    def eval(self, u, w: float):
+        """Values and slopes ``(N,)``, ramps and ramp slopes ``(N, K)``, at ``u`` ``(N,)``."""
+        v = u[:, None] - self.knots
+        r, rd = smooth_ramp(v, w), _ramp_d(v, w)
+        val = self.y0 + self.slope_lo * (u - self.x0)
+        slope = self.slope_lo
+        for j in range(self.knots.shape[1]):
+            val = val + self.dslopes[:, j] * r[:, j]
+            slope = slope + self.dslopes[:, j] * rd[:, j]
+        return val, slope, r, rd
+
+    def cotangent(self, u, g, r, rd) -> "_Curves":
+        """The cotangent of the constants for the cotangent ``g`` ``(N,)`` of the values."""
+        gc = g[:, None]
+        return _Curves(g, g * (u - self.x0), -g * self.slope_lo, -gc * self.dslopes * rd,
+                       gc * r, self.counts)
+
+    def __add__(self, other: "_Curves") -> "_Curves":
+        return jax.tree.map(jnp.add, self, other)
+
+    def prepared(self, i: int) -> _Prepared | None:
+        """Wheel ``i``'s entry as a :class:`ridejax.curves._Prepared` (None: no curve)."""
+        k = self.counts[i]
+        if k < 0:
+            return None
+        return _Prepared(self.y0[i], self.slope_lo[i], self.x0[i],
+                         tuple(self.knots[i, j] for j in range(k)),
+                         tuple(self.dslopes[i, j] for j in range(k)))
+
+
+def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
+    """Cotangents of ``(q, v)`` for the cotangent ``g_a`` of one stage's accelerations
+    ``forces(q, v, r) / m``, and ``acc`` plus those of the spring and damper curves.
+
+    ``geo = (x, one_way)``: the wheels' x ``(N,)`` and their one-way-damper mask;
+    ``cur = (spring, damper, tire spring, tire damper)`` as :class:`_Curves`.  Evaluated
+    in layers, each behind one fusion barrier (:func:`_pack`).
+    """
     sm = ops.smoothing
     wd, wr, wf = sm.deflection, sm.rate, sm.force
-    n = len(pveh.wheels)
+    x, one_way = geo
+    spring, damper, tspring, tdamper = cur
+    nd = len(q)
     z, th = q[0], q[1]
     zd, thd = v[0], v[1]
-    s, c = sincos(th)
+    s, c = _pack(sincos(th))
+    wpos, wvel = jnp.stack(q[2:]), jnp.stack(v[2:])
+    d, dd, td, tdd = _pack([wpos - (z + x * s), wvel - (zd + x * c * thd),
+                            r.height - wpos, r.rate - wvel])
+    rate = jnp.where(one_way, smooth_ramp(dd, wr), dd) if one_way.any() else dd
+    sp = spring.eval(d, wd)
+    dm = damper.eval(rate, wr)
+    contact = smooth_ramp(td, wd)
+    tsv, tssl, _, _ = tspring.eval(contact, wd)
+    tdv, tdsl, _, _ = tdamper.eval(tdd, wr)
+    st = smooth_step(td, wd)
+    t = tsv + st * tdv
+    layer = [sp[0] + dm[0], sp[1], dm[1], *sp[2:], *dm[2:], tssl, tdv, tdsl, st,
+             _ramp_d(t, wf), _ramp_d(td, wd), _step_d(td, wd), rate]
+    if one_way.any():
+        layer.append(_ramp_d(dd, wr))
+    layer = _pack(layer)
+    f, sp_sl, dm_sl, sp_r, sp_rd, dm_r, dm_rd, tssl, tdv, tdsl, st, rd_t, rd_td, sd_td, rate = \
+        layer[:15]
     gF = [g * m for g, m in zip(g_a, inv_m, strict=True)]
-    # Primal forces (the moment's cotangent needs their sum).
-    xs, fs, parts = [], [], []
-    for i, w in enumerate(pveh.wheels):
-        x = w.x
-        d = q[2 + i] - (z + x * s)
-        dd = v[2 + i] - (zd + x * c * thd)
-        spring, damper = susp[i]
-        fv, fsl, frs, frds = _curve(spring, d, wd)
-        rate = dd
-        dpart = None
-        if damper is not None:
-            rate = dd if w.damper.two_way else smooth_ramp(dd, wr)
-            dv, dsl, drs, drds = _curve(damper, rate, wr)
-            fv = fv + dv
-            dpart = (dsl, drs, drds)
-        xs.append(x)
-        fs.append(fv)
-        parts.append((d, dd, rate, fsl, frs, frds, dpart))
-    moment = 0.0
-    for x, f in zip(xs, fs, strict=True):
-        moment = moment + x * f
-    g_c = moment * gF[1]
-    g_s = 0.0
-    g_z = g_zd = g_th_v = 0.0  # g_th_v: cotangent of theta-dot
-    g_w, g_wd = [], []
-    new_acc = []
-    for i, w in enumerate(pveh.wheels):
-        x = xs[i]
-        d, dd, rate, fsl, frs, frds, dpart = parts[i]
-        spring, damper = susp[i]
-        a_spring, a_damper = acc[i]
-        g_f = gF[0] + x * c * gF[1] - gF[2 + i]
-        g_t_force = gF[2 + i]
-        # Tire.
-        td = r.height[i] - q[2 + i]
-        tdd = r.rate[i] - v[2 + i]
-        contact = smooth_ramp(td, wd)
-        tsv, tssl, _, _ = _curve(w.tire_spring, contact, wd)
-        tdv, tdsl, _, _ = _curve(w.tire_damper, tdd, wr)
-        st = smooth_step(td, wd)
-        t = tsv + st * tdv
-        g_t = g_t_force * _ramp_d(t, wf)
-        g_td = g_t * tssl * _ramp_d(td, wd) + g_t * tdv * _step_d(td, wd)
-        g_tdd = g_t * st * tdsl
-        # Suspension.
-        g_d = g_f * fsl
-        a_spring = _accumulate(a_spring, spring, d, g_f, frs, frds)
-        g_dd = 0.0
-        if dpart is not None:
-            dsl, drs, drds = dpart
-            g_rate = g_f * dsl
-            a_damper = _accumulate(a_damper, damper, rate, g_f, drs, drds)
-            g_dd = g_rate if w.damper.two_way else g_rate * _ramp_d(dd, wr)
-        new_acc.append((a_spring, a_damper))
-        g_w.append(g_d - g_td)
-        g_wd.append(g_dd - g_tdd)
-        g_z = g_z - g_d
-        g_s = g_s - x * g_d
-        g_zd = g_zd - g_dd
-        g_c = g_c - x * thd * g_dd
-        g_th_v = g_th_v - x * c * g_dd
+    g_w_force = jnp.stack(gF[2:])
+    g_f, g_t = _pack([gF[0] + x * c * gF[1] - g_w_force, g_w_force * rd_t])
+    g_td = g_t * tssl * rd_td + g_t * tdv * sd_td
+    g_tdd = g_t * st * tdsl
+    g_d = g_f * sp_sl
+    g_rate = g_f * dm_sl
+    g_dd = jnp.where(one_way, g_rate * layer[15], g_rate) if one_way.any() else g_rate
+    acc = (acc[0] + spring.cotangent(d, g_f, sp_r, sp_rd),
+           acc[1] + damper.cotangent(rate, g_f, dm_r, dm_rd))
+    g_w = g_d - g_td
+    g_wd = g_dd - g_tdd
+    g_z = -jnp.sum(g_d)
+    g_s = -jnp.sum(x * g_d)
+    g_zd = -jnp.sum(g_dd)
+    g_c = jnp.sum(x * f) * gF[1] - jnp.sum(x * g_dd) * thd
+    g_thv = -jnp.sum(x * g_dd) * c
     g_th = g_s * c - g_c * s
-    return (g_z, g_th, *g_w), (g_zd, g_th_v, *g_wd), tuple(new_acc)
-
-
-def _zeros_acc(susp, like):
-    def z(cv):
-        if cv is None:
-            return None
-        zero = jnp.zeros_like(like)
-        return _Prepared(zero, zero, zero, tuple(zero for _ in cv.knots),
-                         tuple(zero for _ in cv.dslopes))
-    return tuple((z(s), z(d)) for s, d in susp)
+    out = _pack([jnp.stack([g_z, g_th, g_zd, g_thv]), g_w, g_wd])
+    head, g_w, g_wd = out
+    n = nd - 2
+    return ((head[0], head[1], *unstack(g_w)), (head[2], head[3], *unstack(g_wd)), acc)
 
 
 def adjoint_samples(run, n: int, save: str):
@@ -220,21 +301,24 @@ def adjoint_samples(run, n: int, save: str):
             out = _sample_out(res[1], save)
             if not stages:
                 return res[0], out
-            a0 = res[1][2]
-            return res[0], (out, res[2], a0)
+            # One row per step: one store (and one load in reverse) instead of ~50.
+            flat, tdef[0] = ravel_pytree((res[2], res[1][2]))
+            return res[0], (out, flat)
 
         return jax.lax.scan(body, carry0, jnp.arange(n))[1]
+
+    tdef = [None]
 
     @jax.custom_vjp
     def samples(susp, carry0):
         return scan(susp, carry0, False)
 
     def fwd(susp, carry0):
-        out, st, a0 = scan(susp, carry0, True)
-        return out, (susp, carry0, st, a0)
+        out, rows = scan(susp, carry0, True)
+        return out, (susp, carry0, rows)
 
     def bwd(res, g_out):
-        susp, carry0, st, a0s = res
+        susp, carry0, rows = res
         if save == "driver":
             g_drv = g_out
             g_qs = g_vs = g_as = None
@@ -243,13 +327,21 @@ def adjoint_samples(run, n: int, save: str):
         h = dt
         like = g_drv[0]
 
+        wheels = pveh.wheels
+        cur = (_Curves.of([sp for sp, _ in susp]), _Curves.of([dm for _, dm in susp]),
+               _Curves.of([w.tire_spring for w in wheels]),
+               _Curves.of([w.tire_damper for w in wheels]))
+        geo = (jnp.stack([jnp.asarray(w.x, dtype=float) for w in wheels]),
+               np.array([w.damper is not None and not w.damper.two_way for w in wheels]))
+
         def vjp(stage, g_a, acc):
             q, v, r = stage
-            return _stage_vjp(pveh, ops, inv_m, q, v, r, g_a, susp, acc)
+            return _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc)
 
         def back(carry, xs):
             Lq, Lv, acc = carry
-            (s1, s2, s3, s4), a0, gd, gq_s, gv_s, ga_s = xs
+            row, gd, gq_s, gv_s, ga_s = xs
+            (s1, s2, s3, s4), a0 = tdef[0](row)
             # Stage 4: a4 = A(q4, v4); q4 = q + h v3, v4 = v + h a3.
             gq4, gv4a, acc = vjp(s4, [h / 6.0 * x for x in Lv], acc)
             g_v4 = [h / 6.0 * lq + x for lq, x in zip(Lq, gv4a, strict=True)]
@@ -285,12 +377,14 @@ def adjoint_samples(run, n: int, save: str):
             return (tuple(lq), tuple(lv), acc), None
 
         zero = jnp.zeros_like(like)
-        init = ((zero,) * nd, (zero,) * nd, _zeros_acc(susp, like))
+        init = ((zero,) * nd, (zero,) * nd,
+                (jax.tree.map(lambda a: jnp.zeros_like(a, shape=a.shape), cur[0]),
+                 jax.tree.map(lambda a: jnp.zeros_like(a, shape=a.shape), cur[1])))
         per = (lambda a: tuple(a[:, i] for i in range(nd))) if g_qs is not None else None
-        xs = (st, a0s, g_drv, per(g_qs) if per else None, per(g_vs) if per else None,
+        xs = (rows, g_drv, per(g_qs) if per else None, per(g_vs) if per else None,
               per(g_as) if per else None)
         (lq, lv, acc), _ = jax.lax.scan(back, init, xs, reverse=True)
-        g_susp = tuple((a_s, a_d) for a_s, a_d in acc)
+        g_susp = tuple((acc[0].prepared(i), acc[1].prepared(i)) for i in range(len(wheels)))
         q0, v0, r0 = carry0
         g_carry = (tuple(lq), tuple(lv), jax.tree.map(jnp.zeros_like, r0))
         return g_susp, g_carry
