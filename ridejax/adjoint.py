@@ -47,6 +47,7 @@ from .dynamics import sincos, unstack
 __all__ = ["supported", "adjoint_samples"]
 
 import os as _os
+_STORE = _os.environ.get('RIDEJAX_ADJ_STORE', 'row')
 _LAYERS = {k: False for k in _os.environ.get('RIDEJAX_ADJ_OFF', '').split(',') if k}
 
 
@@ -93,6 +94,18 @@ def _ramp_d(u, w: float):
     return jnp.where(u <= -w, 0.0, jnp.where(u >= w, 1.0, inner))
 
 
+def _ramp_and_slope(u, w: float):
+    """:func:`ridejax.curves.smooth_ramp` and its slope at ``u``, sharing one clamp.
+
+    ``p = clip((u + w) / 2w, 0, 1)`` is the slope and ``w p^2`` the blend
+    ``(u + w)^2 / 4w``; equal to JAX's value and derivative up to rounding.
+    """
+    if w == 0.0:
+        return smooth_ramp(u, w), _ramp_d(u, w)
+    p = jnp.clip((u + w) * (0.5 / w), 0.0, 1.0)
+    return jnp.where(u >= w, u, w * p * p), p
+
+
 def _step_d(u, w: float):
     """The derivative JAX takes of :func:`ridejax.curves.smooth_step` at ``u``."""
     if w == 0.0:
@@ -135,7 +148,7 @@ def _with_susp(pveh, susp):
     return eqx.tree_at(where, pveh, new)
 
 
-def _pack(arrays):
+def _pack(arrays, name=""):
     """``arrays`` evaluated together once, behind one fusion barrier (one buffer).
 
     Without it XLA fuses each intermediate into every consumer and recomputes it (the
@@ -145,6 +158,8 @@ def _pack(arrays):
     arrays are raveled into one vector for the barrier.
     """
     arrays = [jnp.asarray(x, dtype=float) for x in arrays]
+    if not _LAYERS.get(name, True):
+        return arrays
     flat = jax.lax.optimization_barrier(jnp.concatenate([x.ravel() for x in arrays]))
     out, i = [], 0
     for x in arrays:
@@ -194,7 +209,7 @@ class _Curves(eqx.Module):
     def eval(self, u, w: float):
         """Values and slopes ``(N,)``, ramps and ramp slopes ``(N, K)``, at ``u`` ``(N,)``."""
         v = u[:, None] - self.knots
-        r, rd = smooth_ramp(v, w), _ramp_d(v, w)
+        r, rd = _ramp_and_slope(v, w)
         val = self.y0 + self.slope_lo * (u - self.x0)
         slope = self.slope_lo
         for j in range(self.knots.shape[1]):
@@ -203,10 +218,17 @@ class _Curves(eqx.Module):
         return val, slope, r, rd
 
     def cotangent(self, u, g, r, rd) -> "_Curves":
-        """The cotangent of the constants for the cotangent ``g`` ``(N,)`` of the values."""
+        """The cotangent of the constants for the cotangent ``g`` ``(N,)`` of the values,
+        less the constant factors applied once at the end (:meth:`finish`): ``x0``'s is
+        ``-slope_lo`` times ``y0``'s, a knot's is ``-dslope`` times the sum of ``g *
+        ramp'``."""
         gc = g[:, None]
-        return _Curves(g, g * (u - self.x0), -g * self.slope_lo, -gc * self.dslopes * rd,
-                       gc * r, self.counts)
+        return _Curves(g, g * (u - self.x0), jnp.zeros_like(g), gc * rd, gc * r, self.counts)
+
+    def finish(self, acc: "_Curves") -> "_Curves":
+        """``acc`` (sums of :meth:`cotangent`) with the deferred constant factors."""
+        return _Curves(acc.y0, acc.slope_lo, -self.slope_lo * acc.y0,
+                       -self.dslopes * acc.knots, acc.dslopes, self.counts)
 
     def __add__(self, other: "_Curves") -> "_Curves":
         return jax.tree.map(jnp.add, self, other)
@@ -236,10 +258,10 @@ def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
     nd = len(q)
     z, th = q[0], q[1]
     zd, thd = v[0], v[1]
-    s, c = _pack(sincos(th))
+    s, c = _pack(sincos(th), 'trig')
     wpos, wvel = jnp.stack(q[2:]), jnp.stack(v[2:])
     d, dd, td, tdd = _pack([wpos - (z + x * s), wvel - (zd + x * c * thd),
-                            r.height - wpos, r.rate - wvel])
+                            r.height - wpos, r.rate - wvel], 'kin')
     rate = jnp.where(one_way, smooth_ramp(dd, wr), dd) if one_way.any() else dd
     sp = spring.eval(d, wd)
     dm = damper.eval(rate, wr)
@@ -252,12 +274,12 @@ def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
              _ramp_d(t, wf), _ramp_d(td, wd), _step_d(td, wd), rate]
     if one_way.any():
         layer.append(_ramp_d(dd, wr))
-    layer = _pack(layer)
+    layer = _pack(layer, 'crv')
     f, sp_sl, dm_sl, sp_r, sp_rd, dm_r, dm_rd, tssl, tdv, tdsl, st, rd_t, rd_td, sd_td, rate = \
         layer[:15]
     gF = [g * m for g, m in zip(g_a, inv_m, strict=True)]
     g_w_force = jnp.stack(gF[2:])
-    g_f, g_t = _pack([gF[0] + x * c * gF[1] - g_w_force, g_w_force * rd_t])
+    g_f, g_t = _pack([gF[0] + x * c * gF[1] - g_w_force, g_w_force * rd_t], 'gs')
     g_td = g_t * tssl * rd_td + g_t * tdv * sd_td
     g_tdd = g_t * st * tdsl
     g_d = g_f * sp_sl
@@ -273,7 +295,7 @@ def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
     g_c = jnp.sum(x * f) * gF[1] - jnp.sum(x * g_dd) * thd
     g_thv = -jnp.sum(x * g_dd) * c
     g_th = g_s * c - g_c * s
-    out = _pack([jnp.stack([g_z, g_th, g_zd, g_thv]), g_w, g_wd])
+    out = _pack([jnp.stack([g_z, g_th, g_zd, g_thv]), g_w, g_wd], 'out')
     head, g_w, g_wd = out
     n = nd - 2
     return ((head[0], head[1], *unstack(g_w)), (head[2], head[3], *unstack(g_wd)), acc)
@@ -302,7 +324,12 @@ def adjoint_samples(run, n: int, save: str):
             if not stages:
                 return res[0], out
             # One row per step: one store (and one load in reverse) instead of ~50.
-            flat, tdef[0] = ravel_pytree((res[2], res[1][2]))
+            if _STORE == "carry":
+                flat, tdef[0] = ravel_pytree(c)
+            elif _STORE == "leaves":
+                flat = (res[2], res[1][2])
+            else:
+                flat, tdef[0] = ravel_pytree((res[2], res[1][2]))
             return res[0], (out, flat)
 
         return jax.lax.scan(body, carry0, jnp.arange(n))[1]
@@ -340,8 +367,14 @@ def adjoint_samples(run, n: int, save: str):
 
         def back(carry, xs):
             Lq, Lv, acc = carry
-            row, gd, gq_s, gv_s, ga_s = xs
-            (s1, s2, s3, s4), a0 = tdef[0](row)
+            row, gd, gq_s, gv_s, ga_s, k = xs
+            if _STORE == "carry":
+                _, smp, sts = step_st(tdef[0](row), k)
+                (s1, s2, s3, s4), a0 = sts, smp[2]
+            elif _STORE == "leaves":
+                (s1, s2, s3, s4), a0 = row
+            else:
+                (s1, s2, s3, s4), a0 = tdef[0](row)
             # Stage 4: a4 = A(q4, v4); q4 = q + h v3, v4 = v + h a3.
             gq4, gv4a, acc = vjp(s4, [h / 6.0 * x for x in Lv], acc)
             g_v4 = [h / 6.0 * lq + x for lq, x in zip(Lq, gv4a, strict=True)]
@@ -381,9 +414,11 @@ def adjoint_samples(run, n: int, save: str):
                 (jax.tree.map(lambda a: jnp.zeros_like(a, shape=a.shape), cur[0]),
                  jax.tree.map(lambda a: jnp.zeros_like(a, shape=a.shape), cur[1])))
         per = (lambda a: tuple(a[:, i] for i in range(nd))) if g_qs is not None else None
+        step_st = run.make_step(_with_susp(pveh, susp), stages=True)
         xs = (rows, g_drv, per(g_qs) if per else None, per(g_vs) if per else None,
-              per(g_as) if per else None)
+              per(g_as) if per else None, jnp.arange(n))
         (lq, lv, acc), _ = jax.lax.scan(back, init, xs, reverse=True)
+        acc = (cur[0].finish(acc[0]), cur[1].finish(acc[1]))
         g_susp = tuple((acc[0].prepared(i), acc[1].prepared(i)) for i in range(len(wheels)))
         q0, v0, r0 = carry0
         g_carry = (tuple(lq), tuple(lv), jax.tree.map(jnp.zeros_like, r0))
