@@ -46,10 +46,6 @@ from .dynamics import sincos, unstack
 
 __all__ = ["supported", "adjoint_samples"]
 
-import os as _os
-_STORE = _os.environ.get('RIDEJAX_ADJ_STORE', 'row')
-_LAYERS = {k: False for k in _os.environ.get('RIDEJAX_ADJ_OFF', '').split(',') if k}
-
 
 def supported(vehicle) -> bool:
     """True when the hand-written adjoint covers this vehicle's equations."""
@@ -66,23 +62,6 @@ def _prepared_ok(pveh) -> bool:
         if not all(isinstance(c, _Prepared) for c in curves):
             return False
     return True
-
-
-def _grp(tree):
-    """``tree``'s (scalar) leaves evaluated together once: a fusion barrier for XLA.
-
-    Without it XLA fuses each intermediate into every consumer and recomputes it (the
-    reverse pass's cotangents each feed several others): 35 000 operations per step
-    instead of ~2 000.  See :meth:`ridejax.dynamics.JaxOps.group`.
-    """
-    leaves, tdef = jax.tree.flatten(tree)
-    if not leaves:
-        return tree
-    leaves = [jnp.asarray(x, dtype=float) for x in leaves]
-    if _LAYERS.get('stack', True):
-        out = jax.lax.optimization_barrier(jnp.stack(jnp.broadcast_arrays(*leaves)))
-        return jax.tree.unflatten(tdef, list(unstack(out)))
-    return jax.tree.unflatten(tdef, list(jax.lax.optimization_barrier(leaves)))
 
 
 def _ramp_d(u, w: float):
@@ -113,42 +92,21 @@ def _step_d(u, w: float):
     return jnp.where((u > -w) & (u < w), 1.0 / (2.0 * w), 0.0)
 
 
-def _curve(c: _Prepared, u, w: float):
-    """Value, slope, and the per-knot ramps and ramp slopes of a prepared curve at ``u``."""
-    val = c.y0 + c.slope_lo * (u - c.x0)
-    slope = c.slope_lo
-    rs, rds = [], []
-    for xj, dj in zip(c.knots, c.dslopes, strict=True):
-        v = u - xj
-        r, rd = smooth_ramp(v, w), _ramp_d(v, w)
-        val = val + dj * r
-        slope = slope + dj * rd
-        rs.append(r)
-        rds.append(rd)
-    return val, slope, rs, rds
-
-
-def _accumulate(acc: _Prepared, c: _Prepared, u, g, rs, rds) -> _Prepared:
-    """``acc`` plus the cotangent of ``c``'s constants for cotangent ``g`` of ``c(u)``."""
-    knots = tuple(a - g * dj * rd for a, dj, rd in zip(acc.knots, c.dslopes, rds, strict=True))
-    dsl = tuple(a + g * r for a, r in zip(acc.dslopes, rs, strict=True))
-    return _Prepared(acc.y0 + g, acc.slope_lo + g * (u - c.x0), acc.x0 - g * c.slope_lo,
-                     knots, dsl)
-
-
 def _susp(pveh):
     """The curves the adjoint differentiates: per wheel (spring, damper curve or None)."""
     return tuple((w.spring, None if w.damper is None else w.damper.curve) for w in pveh.wheels)
 
 
 def _with_susp(pveh, susp):
-    where = lambda v: [w.spring for w in v.wheels] + [
-        w.damper.curve for w in v.wheels if w.damper is not None]
+    def where(v):
+        return [w.spring for w in v.wheels] + [
+            w.damper.curve for w in v.wheels if w.damper is not None]
+
     new = [s for s, _ in susp] + [d for _, d in susp if d is not None]
     return eqx.tree_at(where, pveh, new)
 
 
-def _pack(arrays, name=""):
+def _pack(arrays):
     """``arrays`` evaluated together once, behind one fusion barrier (one buffer).
 
     Without it XLA fuses each intermediate into every consumer and recomputes it (the
@@ -158,8 +116,6 @@ def _pack(arrays, name=""):
     arrays are raveled into one vector for the barrier.
     """
     arrays = [jnp.asarray(x, dtype=float) for x in arrays]
-    if not _LAYERS.get(name, True):
-        return arrays
     flat = jax.lax.optimization_barrier(jnp.concatenate([x.ravel() for x in arrays]))
     out, i = [], 0
     for x in arrays:
@@ -217,7 +173,7 @@ class _Curves(eqx.Module):
             slope = slope + self.dslopes[:, j] * rd[:, j]
         return val, slope, r, rd
 
-    def cotangent(self, u, g, r, rd) -> "_Curves":
+    def cotangent(self, u, g, r, rd) -> _Curves:
         """The cotangent of the constants for the cotangent ``g`` ``(N,)`` of the values,
         less the constant factors applied once at the end (:meth:`finish`): ``x0``'s is
         ``-slope_lo`` times ``y0``'s, a knot's is ``-dslope`` times the sum of ``g *
@@ -225,12 +181,12 @@ class _Curves(eqx.Module):
         gc = g[:, None]
         return _Curves(g, g * (u - self.x0), jnp.zeros_like(g), gc * rd, gc * r, self.counts)
 
-    def finish(self, acc: "_Curves") -> "_Curves":
+    def finish(self, acc: _Curves) -> _Curves:
         """``acc`` (sums of :meth:`cotangent`) with the deferred constant factors."""
         return _Curves(acc.y0, acc.slope_lo, -self.slope_lo * acc.y0,
                        -self.dslopes * acc.knots, acc.dslopes, self.counts)
 
-    def __add__(self, other: "_Curves") -> "_Curves":
+    def __add__(self, other: _Curves) -> _Curves:
         return jax.tree.map(jnp.add, self, other)
 
     def prepared(self, i: int) -> _Prepared | None:
@@ -255,13 +211,12 @@ def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
     wd, wr, wf = sm.deflection, sm.rate, sm.force
     x, one_way = geo
     spring, damper, tspring, tdamper = cur
-    nd = len(q)
     z, th = q[0], q[1]
     zd, thd = v[0], v[1]
-    s, c = _pack(sincos(th), 'trig')
+    s, c = _pack(sincos(th))
     wpos, wvel = jnp.stack(q[2:]), jnp.stack(v[2:])
     d, dd, td, tdd = _pack([wpos - (z + x * s), wvel - (zd + x * c * thd),
-                            r.height - wpos, r.rate - wvel], 'kin')
+                            r.height - wpos, r.rate - wvel])
     rate = jnp.where(one_way, smooth_ramp(dd, wr), dd) if one_way.any() else dd
     sp = spring.eval(d, wd)
     dm = damper.eval(rate, wr)
@@ -274,12 +229,12 @@ def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
              _ramp_d(t, wf), _ramp_d(td, wd), _step_d(td, wd), rate]
     if one_way.any():
         layer.append(_ramp_d(dd, wr))
-    layer = _pack(layer, 'crv')
+    layer = _pack(layer)
     f, sp_sl, dm_sl, sp_r, sp_rd, dm_r, dm_rd, tssl, tdv, tdsl, st, rd_t, rd_td, sd_td, rate = \
         layer[:15]
     gF = [g * m for g, m in zip(g_a, inv_m, strict=True)]
     g_w_force = jnp.stack(gF[2:])
-    g_f, g_t = _pack([gF[0] + x * c * gF[1] - g_w_force, g_w_force * rd_t], 'gs')
+    g_f, g_t = _pack([gF[0] + x * c * gF[1] - g_w_force, g_w_force * rd_t])
     g_td = g_t * tssl * rd_td + g_t * tdv * sd_td
     g_tdd = g_t * st * tdsl
     g_d = g_f * sp_sl
@@ -295,9 +250,8 @@ def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
     g_c = jnp.sum(x * f) * gF[1] - jnp.sum(x * g_dd) * thd
     g_thv = -jnp.sum(x * g_dd) * c
     g_th = g_s * c - g_c * s
-    out = _pack([jnp.stack([g_z, g_th, g_zd, g_thv]), g_w, g_wd], 'out')
+    out = _pack([jnp.stack([g_z, g_th, g_zd, g_thv]), g_w, g_wd])
     head, g_w, g_wd = out
-    n = nd - 2
     return ((head[0], head[1], *unstack(g_w)), (head[2], head[3], *unstack(g_wd)), acc)
 
 
@@ -323,13 +277,10 @@ def adjoint_samples(run, n: int, save: str):
             out = _sample_out(res[1], save)
             if not stages:
                 return res[0], out
-            # One row per step: one store (and one load in reverse) instead of ~50.
-            if _STORE == "carry":
-                flat, tdef[0] = ravel_pytree(c)
-            elif _STORE == "leaves":
-                flat = (res[2], res[1][2])
-            else:
-                flat, tdef[0] = ravel_pytree((res[2], res[1][2]))
+            # The step's start, one row per step.  Storing the four stages instead (~50
+            # floats per step) measured slower: the stores cost the forward more than
+            # the reverse pass saves by not re-running the stage chain.
+            flat, tdef[0] = ravel_pytree(c)
             return res[0], (out, flat)
 
         return jax.lax.scan(body, carry0, jnp.arange(n))[1]
@@ -368,13 +319,9 @@ def adjoint_samples(run, n: int, save: str):
         def back(carry, xs):
             Lq, Lv, acc = carry
             row, gd, gq_s, gv_s, ga_s, k = xs
-            if _STORE == "carry":
-                _, smp, sts = step_st(tdef[0](row), k)
-                (s1, s2, s3, s4), a0 = sts, smp[2]
-            elif _STORE == "leaves":
-                (s1, s2, s3, s4), a0 = row
-            else:
-                (s1, s2, s3, s4), a0 = tdef[0](row)
+            # Re-run the step's stage chain from its start (forward values only).
+            _, smp, (s1, s2, s3, s4) = step_st(tdef[0](row), k)
+            a0 = smp[2]
             # Stage 4: a4 = A(q4, v4); q4 = q + h v3, v4 = v + h a3.
             gq4, gv4a, acc = vjp(s4, [h / 6.0 * x for x in Lv], acc)
             g_v4 = [h / 6.0 * lq + x for lq, x in zip(Lq, gv4a, strict=True)]
