@@ -8,9 +8,9 @@ operations (``ridejax bench`` item 3 prints them).  This module writes the rever
 of one step by hand instead -- the exact discrete adjoint of the same arithmetic, not
 of the continuous equations:
 
-* the forward stores each step's four RK4 stage states and the roads they saw
-  (~50 floats per run and step: 0.5 GB for 64 runs x 20 000 steps), so nothing is
-  re-run;
+* the forward stores each step's start (as ``checkpoint=True`` does); the reverse scan
+  re-runs that step's stage chain for the four stage states (forward values only: no
+  linearization, no transpose of it);
 * the reverse scan applies, per stage, the transpose of the forces' Jacobian written out
   term by term (the kinematics, each curve's slope ``slope_lo + sum_j dslope_j
   ramp'(u - x_j)``, the tire's contact ramps), and accumulates the cotangents of the
@@ -28,9 +28,14 @@ respect to a closed-over value" error rather than returning a wrong number; use
 covered (:func:`supported`); :func:`ridejax.integrate.simulate` falls back to
 ``checkpoint=True`` for them.
 
-Exactness: the same operations as JAX's derivative, in a different order; the
-gradients agree with ``jax.grad`` through ``checkpoint=True`` to float64 rounding
-(``tests/test_adjoint.py``).
+Exactness: the same operations as JAX's derivative, in a different order (a ramp and
+its slope share one clamp); the gradients agree with ``jax.grad`` through
+``checkpoint=True`` to float64 rounding (``tests/test_adjoint.py``).
+
+Speed (``ridejax bench`` item 3, measured beside ``checkpoint=True`` in one process): the
+reverse loop body is ~2 600 XLA operations per run-step against ~4 200, but the time
+is within ~10 % of ``checkpoint=True`` (see ``studies/benchmarks.md``): not the
+``<= 3x`` forward that issue 13 asks for.  Kept as an option, not the default.
 """
 
 from __future__ import annotations

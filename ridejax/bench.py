@@ -453,7 +453,7 @@ def _pairs(vehicle, n_runs: int):
             np.array([speeds[k // n_ter] for k in range(n_runs)]))
 
 
-def _gradient_setup(sizes: Sizes):
+def _gradient_setup(sizes: Sizes, checkpoint=True):
     import equinox as eqx
     import jax
     import jax.numpy as jnp
@@ -473,7 +473,7 @@ def _gradient_setup(sizes: Sizes):
 
     def loss(p, road, speed):
         traj = simulate(eqx.combine(p, static), road, speed, n_steps=n_steps,
-                        smoothing=DEFAULT_SMOOTHING, save="driver")
+                        smoothing=DEFAULT_SMOOTHING, save="driver", checkpoint=checkpoint)
         return metrics.absorbed_power_w(traj.driver_accel, DEFAULT_DT, traj.valid)
 
     mesh = jax.sharding.Mesh(np.array(jax.devices()), ("batch",))
@@ -512,14 +512,36 @@ def gradient(sizes: Sizes, progress) -> dict:
         loops = _hlo_loop_ops(compiled.as_text(), n_steps)
         return sorted((round(sum(v.values()) / local, 1) for v in loops.values()),
                       reverse=True)
-    g = np.concatenate([np.ravel(x) for x in jax.tree.leaves(grads)])
-    progress(f"gradient: {runs} runs x {n_steps} steps, {n_params} breakpoints: forward "
-             f"{t_fwd:.2f} s, value+grad {t_vg:.2f} s (x{t_vg / t_fwd:.2f})")
-
     def mem_dict(m):
         keys = ("temp_size_in_bytes", "argument_size_in_bytes", "output_size_in_bytes",
                 "generated_code_size_in_bytes", "peak_memory_in_bytes")
         return {k: int(getattr(m, k)) for k in keys if hasattr(m, k)}
+
+    g = np.concatenate([np.ravel(x) for x in jax.tree.leaves(grads)])
+    progress(f"gradient: {runs} runs x {n_steps} steps, {n_params} breakpoints: forward "
+             f"{t_fwd:.2f} s, value+grad {t_vg:.2f} s (x{t_vg / t_fwd:.2f})")
+    # The hand-written discrete adjoint (checkpoint="adjoint"), timed in this process
+    # beside today's per-step checkpointing, interleaved so load changes hit both.
+    *_, vg_adj, _, _, _ = _gradient_setup(sizes, checkpoint="adjoint")
+    c_adj = vg_adj.lower(params, roads, speeds).compile()
+    _, grads_adj = c_adj(params, roads, speeds)
+    g_adj = np.concatenate([np.ravel(x) for x in jax.tree.leaves(grads_adj)])
+    t_f2 = t_v2 = t_adj = float("inf")
+    for _ in range(sizes.repeats + 1):
+        t_f2 = min(t_f2, _best(lambda: c_fwd(params, roads, speeds), 1)[0])
+        t_v2 = min(t_v2, _best(lambda: c_vg(params, roads, speeds), 1)[0])
+        t_adj = min(t_adj, _best(lambda: c_adj(params, roads, speeds), 1)[0])
+    md_adj = mem_dict(c_adj.memory_analysis())
+    adjoint = {"forward_s": t_f2, "checkpoint_s": t_v2, "adjoint_s": t_adj,
+               "ratio_checkpoint": t_v2 / t_f2, "ratio": t_adj / t_f2,
+               "memory_analysis": md_adj,
+               "peak_memory_bytes": md_adj["temp_size_in_bytes"]
+               + md_adj["argument_size_in_bytes"] + md_adj["output_size_in_bytes"],
+               "xla_ops_per_step_loops": loop_ops(c_adj),
+               "grad_max_rel_diff": float(np.max(np.abs(g_adj - g))
+                                          / max(np.max(np.abs(g)), 1e-300))}
+    progress(f"gradient, interleaved: forward {t_f2:.2f} s, per-step checkpoint "
+             f"x{t_v2 / t_f2:.2f}, discrete adjoint x{t_adj / t_f2:.2f}")
 
     md = mem_dict(mem)
     # XLA:CPU's peak_memory_in_bytes leaves out the temporaries; their sum is the bound.
@@ -532,6 +554,7 @@ def gradient(sizes: Sizes, progress) -> dict:
             "xla_ops_per_step_forward_loops": loop_ops(c_fwd),
             "xla_ops_per_step_value_and_grad_loops": loop_ops(c_vg),
             "peak_memory_bytes": peak, "devices": len(jax.devices()),
+            "adjoint": adjoint,
             "memory_note": "temp + argument + output of XLA's buffer assignment of the "
                            "compiled value-and-grad, per device (each holds runs / devices)",
             "check": {"value_matches_forward": bool(np.allclose(val2, value, rtol=1e-12)),
@@ -968,6 +991,15 @@ def format_report(r: dict) -> str:
         f"{mem.get('temp_size_in_bytes', 0) / 2**20:.0f} MiB); process max RSS "
         + (f"{g['process_rss']['max_rss_bytes'] / 2**20:.0f} MiB" if g["process_rss"]
            else "not measured") + " (target 2 GiB)")
+    a = g.get("adjoint")
+    if a:
+        lines.append(
+            f"   same process, interleaved: forward {a['forward_s']:.2f} s; value+grad with "
+            f"per-step checkpoint (today) {a['checkpoint_s']:.2f} s = x{a['ratio_checkpoint']:.2f}"
+            f", with the discrete adjoint (checkpoint='adjoint') {a['adjoint_s']:.2f} s = "
+            f"x{a['ratio']:.2f} (target <= 3), memory {a['peak_memory_bytes'] / 2**20:.0f} MiB"
+            f" per device, gradient max rel. diff {a['grad_max_rel_diff']:.1e}; XLA ops per "
+            f"run-step {a['xla_ops_per_step_loops']}")
     lines.append(
         f"   XLA ops per run-step, time loops: forward {g['xla_ops_per_step_forward_loops']}, "
         f"value+grad {g['xla_ops_per_step_value_and_grad_loops']}")

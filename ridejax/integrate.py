@@ -210,7 +210,7 @@ def simulate(
     dt: float = DEFAULT_DT,
     n_steps: int | None = None,
     smoothing: Smoothing = EXACT,
-    checkpoint: bool | int = True,
+    checkpoint: bool | int | str = True,
     save: str = "all",
     unroll: int = 1,
 ) -> Trajectory:
@@ -228,7 +228,13 @@ def simulate(
         smoothing: :data:`~ridejax.dynamics.EXACT` (default) or a
             :class:`~ridejax.dynamics.Smoothing` for differentiable curves.
         checkpoint: rematerialise each step in reverse mode, so gradient memory grows
-            only with the saved outputs, not with the step's intermediates.
+            only with the saved outputs, not with the step's intermediates (True); False
+            stores every intermediate; an int ``K`` keeps the carry every ``K`` steps
+            (:func:`run_block`); ``"adjoint"`` uses the hand-written discrete adjoint
+            of the RK4 step (:mod:`ridejax.adjoint`: the same gradient to rounding,
+            with respect to the suspension spring and damper curves and what reaches
+            the run through the initial state only; vehicles with tandems, a sprocket
+            or a hitch fall back to True).
         save: ``"all"`` keeps every time history; ``"driver"`` keeps only the driver's
             acceleration (what the ride metrics need), leaving ``q, v, a, road`` as
             None: the memory- and bandwidth-lean mode for large batches.  Static.

@@ -1,0 +1,82 @@
+"""``simulate(checkpoint="adjoint")``: the hand-written discrete adjoint equals ``jax.grad``.
+
+The reverse pass of :mod:`ridejax.adjoint` is the transpose of the same RK4 arithmetic
+that ``jax.grad`` through ``checkpoint=True`` transposes, written out term by term: it
+must give the same numbers to float64 rounding, not merely to a discretisation
+tolerance.  Checked w.r.t. every spring and damper breakpoint of the Appendix I jeep
+(and, through the static equilibrium, the initial state) on a run that hits the
+jounce stop, crosses the damper knots and lifts the tires (the 6-in semicircle at
+10 mph, ROUND6, 800 steps: both wheels over the bump), with the smoothed curves and with the exact ones.
+
+The tolerance, 1e-10 of the largest gradient entry.  The two computations differ only
+in the order of operations (a ramp's blend as ``w p^2`` instead of ``(u + w)^2 / 4w``,
+sums regrouped), i.e. by a few ulp (~1e-16 relative) per operation; summed over
+~800 steps x 4 stages and amplified by the run's sensitivity to its state (its
+Lyapunov growth over 0.8 s is modest) the measured difference on 1 500-step random-terrain runs is 4e-14 to 4e-13 of the largest entry.
+1e-10 leaves a factor ~300 for other machines and XLA versions, and is 1e5 below
+any error a wrong term (one dropped cotangent is O(1e-3) or more) would make.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+from helpers import jeep
+from vehicles import tracked6
+
+from ridejax import objectives
+from ridejax.adjoint import supported
+from ridejax.design import DesignSpace
+from ridejax.dynamics import DEFAULT_SMOOTHING, EXACT
+from ridejax.integrate import make_road, simulate
+from ridejax.terrain import load_terrain
+from ridejax.units import MPH
+
+REL = 1e-10
+N_STEPS = 800
+
+
+def _grads(veh, space, road, speed, smoothing, checkpoint, save="driver"):
+    def f(p):
+        tr = simulate(space.apply(veh, p), road, speed, n_steps=N_STEPS, smoothing=smoothing,
+                      checkpoint=checkpoint, save=save)
+        return objectives.absorbed_power_w(tr)
+
+    value, grad = jax.jit(jax.value_and_grad(f))(space.vector(veh))
+    return float(value), np.asarray(grad)
+
+
+@pytest.fixture(scope="module")
+def semicircle_run():
+    veh = jeep()
+    space = DesignSpace.of(veh, vary=("spring", "damper"), fix_origin=())
+    road = make_road(veh, load_terrain("ROUND6"))
+    return veh, space, road, 10.0 * MPH
+
+
+@pytest.mark.parametrize("smoothing", [DEFAULT_SMOOTHING, EXACT], ids=["smoothed", "exact"])
+def test_adjoint_equals_jax_grad(semicircle_run, smoothing):
+    veh, space, road, speed = semicircle_run
+    v_ref, g_ref = _grads(veh, space, road, speed, smoothing, True)
+    v_adj, g_adj = _grads(veh, space, road, speed, smoothing, "adjoint")
+    assert v_ref > 0 and np.max(np.abs(g_ref)) > 0
+    assert abs(v_adj - v_ref) <= 1e-12 * abs(v_ref)
+    assert np.max(np.abs(g_adj - g_ref)) <= REL * np.max(np.abs(g_ref))
+
+
+def test_adjoint_all_outputs(semicircle_run):
+    """With ``save="all"`` (q, v, a sampled too) the same gradient."""
+    veh, space, road, speed = semicircle_run
+    _, g_ref = _grads(veh, space, road, speed, DEFAULT_SMOOTHING, True, save="all")
+    _, g_adj = _grads(veh, space, road, speed, DEFAULT_SMOOTHING, "adjoint", save="all")
+    assert np.max(np.abs(g_adj - g_ref)) <= REL * np.max(np.abs(g_ref))
+
+
+def test_unsupported_vehicle_falls_back():
+    veh = tracked6()
+    assert not supported(veh)
+    road = make_road(veh, load_terrain("ROUND6"))
+    a = simulate(veh, road, 10.0 * MPH, n_steps=50, checkpoint="adjoint")
+    b = simulate(veh, road, 10.0 * MPH, n_steps=50, checkpoint=True)
+    np.testing.assert_array_equal(np.asarray(a.driver_accel), np.asarray(b.driver_accel))
