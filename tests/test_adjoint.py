@@ -4,9 +4,10 @@ The reverse pass of :mod:`ridejax.adjoint` is the transpose of the same RK4 arit
 that ``jax.grad`` through ``checkpoint=True`` transposes, written out term by term: it
 must give the same numbers to float64 rounding, not merely to a discretisation
 tolerance.  Checked w.r.t. every spring and damper breakpoint of the Appendix I jeep
-(and, through the static equilibrium, the initial state) on a run that hits the
-jounce stop, crosses the damper knots and lifts the tires (the 6-in semicircle at
-10 mph, ROUND6, 800 steps: both wheels over the bump), with the smoothed curves and with the exact ones.
+(and, through the static equilibrium, the initial state) on the first 0.8 s of the run
+that ``test_gradients`` checks against central differences (the jeep over the 6-in
+semicircle ROUND6 at 10 mph: both wheels cross the bump in that time), with the
+smoothed curves and with the exact ones.
 
 The tolerance, 1e-10 of the largest gradient entry.  The two computations differ only
 in the order of operations (a ramp's blend as ``w p^2`` instead of ``(u + w)^2 / 4w``,
