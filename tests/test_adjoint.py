@@ -12,10 +12,11 @@ smoothed curves and with the exact ones.
 The tolerance, 1e-10 of the largest gradient entry.  The two computations differ only
 in the order of operations (a ramp's blend as ``w p^2`` instead of ``(u + w)^2 / 4w``,
 sums regrouped), i.e. by a few ulp (~1e-16 relative) per operation; summed over
-~800 steps x 4 stages and amplified by the run's sensitivity to its state (its
-Lyapunov growth over 0.8 s is modest) the measured difference on 1 500-step random-terrain runs is 4e-14 to 4e-13 of the largest entry.
-1e-10 leaves a factor ~300 for other machines and XLA versions, and is 1e5 below
-any error a wrong term (one dropped cotangent is O(1e-3) or more) would make.
+~800 steps x 4 stages and amplified by the run's sensitivity to its state, the
+difference measured on 1 500-step random-terrain runs is 4e-14 to 4e-13 of the largest
+entry.  1e-10 leaves a factor ~300 for other machines and XLA versions, and is far
+below what a wrong or missing term gives (it changes an entry at the relative size of
+its contribution, not at the level of rounding).
 """
 
 from __future__ import annotations
