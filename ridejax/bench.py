@@ -14,7 +14,9 @@ model:
 3. **gradient**: time of value-and-gradient of absorbed power with respect to every
    spring and damper breakpoint (``DEFAULT_SMOOTHING``) over the forward time, for 64
    runs of 20 s, with its memory (XLA's buffer assignment, and the peak resident memory
-   of a process that does only that);
+   of a process that does only that); beside it, timed in the same process in
+   interleaved rounds, the same with the hand-written discrete adjoint
+   (``checkpoint="adjoint"``, :mod:`ridejax.adjoint`) and today's per-step checkpointing;
 4. **baselines** on one run (the jeep over BUMPS3 at 10 mph), in the same process:
    ``scipy.integrate.solve_ivp`` (RK45, ``rtol = 1e-6``; and ``1e-7``, the tolerance at
    which its error is ridejax's) on the same equations with exact curves, a plain
