@@ -33,9 +33,10 @@ its slope share one clamp); the gradients agree with ``jax.grad`` through
 ``checkpoint=True`` to float64 rounding (``tests/test_adjoint.py``).
 
 Speed (``ridejax bench`` item 3, measured beside ``checkpoint=True`` in one process): the
-reverse loop body is ~2 600 XLA operations per run-step against ~4 200, but the time
-is within ~10 % of ``checkpoint=True`` (see ``studies/benchmarks.md``): not the
-``<= 3x`` forward that issue 13 asks for.  Kept as an option, not the default.
+reverse loop body is ~3 600 XLA operations per run-step (2 600 of them the adjoint, the
+rest the stage re-run) against ~4 200, and value+gradient took 5.95x the forward against
+6.84x at 64 runs x 20 s (3.8x against 4.75x at 16 x 4 s; ``studies/benchmarks.md``):
+faster, but not the ``<= 3x`` that issue 13 asks for.  An option, not the default.
 """
 
 from __future__ import annotations
