@@ -57,7 +57,8 @@ def semicircle_run():
     return veh, space, road, 10.0 * MPH
 
 
-@pytest.mark.parametrize("smoothing", [DEFAULT_SMOOTHING, EXACT], ids=["smoothed", "exact"])
+@pytest.mark.parametrize("smoothing", [DEFAULT_SMOOTHING, pytest.param(EXACT, marks=pytest.mark.slow)],
+                         ids=["smoothed", "exact"])  # exact: the same check again, slow set
 def test_adjoint_equals_jax_grad(semicircle_run, smoothing):
     veh, space, road, speed = semicircle_run
     v_ref, g_ref = _grads(veh, space, road, speed, smoothing, True)
@@ -67,6 +68,7 @@ def test_adjoint_equals_jax_grad(semicircle_run, smoothing):
     assert np.max(np.abs(g_adj - g_ref)) <= REL * np.max(np.abs(g_ref))
 
 
+@pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_adjoint_all_outputs(semicircle_run):
     """With ``save="all"`` (q, v, a sampled too) the same gradient."""
     veh, space, road, speed = semicircle_run
