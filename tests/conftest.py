@@ -6,6 +6,9 @@ What a later module compiles again comes from a compilation cache on disk that l
 the session (one folder per pytest process), so the release costs a load, not a compile.
 """
 
+import ctypes
+import gc
+
 import jax
 import pytest
 
@@ -26,16 +29,33 @@ def _session_compilation_cache(tmp_path_factory):
         jax.config.update(k, v)
 
 
+def _return_freed_memory() -> None:
+    """Hand the heap's free pages back to the system (glibc keeps them by default)."""
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        pass
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _release_compiled_programs():
     yield
     jax.clear_caches()
+    gc.collect()
+    _return_freed_memory()
 
 
 # The longest file first: under ``-n 2 --dist loadfile`` (the README's command) one worker
 # runs the notebooks while the other works through the rest, instead of the notebooks
 # starting last and running alone.
 _FIRST = ("test_notebooks.py",)
+
+
+def pytest_configure(config):
+    # pytest-xdist's loadfile otherwise sends the files with the most tests first, which
+    # puts the notebooks (few tests, five minutes) last.
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
 
 
 def pytest_collection_modifyitems(config, items):
