@@ -29,8 +29,8 @@ driven over a window of the profile that starts a few feet before its first muta
 card, so the run crosses the damage.
 
 Case counts: ``FUZZ_CASES`` per test, 3,100 in all; the default suite runs 40 % of
-them (``derandomize=True``: the same 1,240 cases on every CI run, no example database;
-about 40 s), ``HYPOTHESIS_PROFILE=full`` all 3,100.  A longer, random search::
+them (``derandomize=True``: the same 1,240 cases on every CI run, no example database),
+``HYPOTHESIS_PROFILE=full`` all 3,100.  A longer, random search::
 
     HYPOTHESIS_PROFILE=long python3 -m pytest tests/test_fuzz.py
 
