@@ -535,10 +535,11 @@ class LimitSurface:
 
         The peak over a semicircle need not grow with its height at a given speed (a
         taller semicircle is also longer, its radius being its height, so it rises more
-        slowly), so the 2.5 g speed over 12 in can be above the one over 10 in.  A mobility model that
-        asks for a speed that holds for every obstacle up to a height wants this running
-        minimum.  NaN where a lower obstacle's limit is unknown (reached below the lowest
-        speed, or not determined); +inf where no obstacle up to that height reaches it.
+        slowly), so the 2.5 g speed over 12 in can be above the one over 10 in.  A
+        mobility model that asks for a speed that holds for every obstacle up to a height
+        wants this running minimum.  NaN where a lower obstacle's limit is unknown
+        (reached below the lowest speed, or not determined); +inf where no obstacle up to
+        that height reaches it.
         """
         if self.heights_in is None:
             return None

@@ -184,8 +184,8 @@ def _limit_table(surface, unit: str, what: str) -> str:
                          for h0, v0, h1, v1 in pairs)
         lines.append(f"  note: not monotone in height ({said}): each row is the first "
                      f"speed at which the peak over that obstacle reaches {c.limit:g} {unit}; "
-                     "a taller semicircle is also longer (its radius is its height), so at one speed it "
-                     "rises more slowly and its peak need not be higher.")
+                     "a taller semicircle is also longer (its radius is its height), so at "
+                     "one speed it rises more slowly and its peak need not be higher.")
         lines.append("  lowest speed over every obstacle up to each height (MPH): "
                      + ", ".join(f"{h:g} IN {_envelope_word(e)}" for h, e in
                                  sorted(zip(surface.heights_in, env, strict=True))))
