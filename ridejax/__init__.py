@@ -4,7 +4,11 @@ Importing ridejax turns on JAX's float64 mode: the reference path and the valida
 against the report are float64 throughout (see the README on where float32 is allowed).
 """
 
-import jax as _jax
+from . import _startup
+
+_startup.guard_imports()  # first: importing JAX takes seconds (see ridejax._startup)
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

@@ -20,6 +20,7 @@ import os
 import sys
 import warnings
 
+from ._startup import INTERRUPTED, interrupted_lines
 from .errors import InputError, ModelWarning, SimulationError
 
 __all__ = ["main", "entry", "build_parser"]
@@ -132,7 +133,7 @@ def main(argv: list[str] | None = None, *, command_line: bool = False) -> int:
             import json
 
             print(json.dumps({"interrupted": True, "command": args.command,
-                              "message": "interrupted by the user; nothing was written"}))
+                              "message": INTERRUPTED}))
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
@@ -214,15 +215,21 @@ def entry() -> None:
     Kept apart from :func:`main` so that calling ``main`` in a running Python process
     (a notebook, the tests) never changes that process's XLA flags.
     """
+    from . import _startup
     from .xla_options import _configure_command_line
 
+    # From here a Ctrl-C is a KeyboardInterrupt that main's handlers turn into the
+    # command's message (while the package imported, ridejax._startup answered it).
+    _startup.release()
     _keep_interrupts()
     try:
         _configure_command_line()  # before any computation: XLA reads its flags once
         status = main(command_line=True)
-    except KeyboardInterrupt:  # during start-up (importing jax), before main's handlers
-        words = [a for a in sys.argv[1:] if not a.startswith("-")][:1]
-        print(f"{' '.join(['ridejax', *words])}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt:  # during start-up, before main's handlers
+        out, err = interrupted_lines(sys.argv[1:])
+        if out is not None:
+            print(out)
+        print(err, file=sys.stderr)
         status = 130
     try:
         sys.stdout.flush()

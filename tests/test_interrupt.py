@@ -1,8 +1,9 @@
 """Ctrl-C (issue 14): every interruption exits 130 with the right message and format.
 
-The real signal, in a child process, after the imports (a Ctrl-C during ``import jax``
-itself is Python's, see the README): no segmentation fault at exit, the message, and
-with ``--json`` a JSON object on stdout.  The surface's messages by stage are checked in
+The real signal, in a child process, after the imports and during them (the console
+script as pip writes it; only the interpreter's own first ~0.1 s is Python's, see the
+README): no segmentation fault at exit, the message, and with ``--json`` a JSON object
+on stdout.  The surface's messages by stage are checked in
 process, with the engine stubbed to raise where a Ctrl-C would land.
 """
 
@@ -59,7 +60,7 @@ def test_ctrl_c_during_a_ride_exits_130_without_a_crash(after_s):
 def test_ctrl_c_six_times():
     for k in range(6):
         rc, out, err = _interrupt(["ride", "m151a1", "RAND300", "--speed", "0.1"],
-                                  0.5 + 1.5 * k)
+                                  0.5 + 1.0 * k)  # the whole ride takes ~7 s warm
         assert rc == 130 and "interrupted" in err and "Traceback" not in err, (k, rc, err)
 
 
@@ -101,3 +102,32 @@ def test_surface_ctrl_c_in_the_grid_keeps_the_requested_format(monkeypatch, caps
     assert main(["surface", "m151a1", "--terrain", "ROUND6", "--speeds", "5,6"]) == 130
     cap = capsys.readouterr()
     assert "INTERRUPTED: the runs finished so far" in cap.out and "table above" in cap.err
+
+
+_CONSOLE_SCRIPT = '''\
+import re
+import sys
+from ridejax.cli import entry
+if __name__ == "__main__":
+    sys.argv[0] = re.sub(r"(-script\\.pyw|\\.exe)?$", "", sys.argv[0])
+    sys.exit(entry())
+'''
+
+
+def test_ctrl_c_while_jax_is_imported_exits_130_without_a_traceback(tmp_path):
+    """The console script as pip writes it: the signal lands inside ``import ridejax``
+    (JAX's import takes seconds; Python itself starts in ~50 ms)."""
+    script = tmp_path / "ridejax"
+    script.write_text(_CONSOLE_SCRIPT)
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env.pop("PYTEST_CURRENT_TEST", None)
+    p = subprocess.Popen([sys.executable, str(script), "ride", "m151a1", "--json"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(0.4)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, (p.returncode, err)
+    assert err.strip() == "ridejax ride: interrupted", err
+    reply = json.loads(out)
+    assert (reply["interrupted"], reply["command"]) == (True, "ride"), reply
