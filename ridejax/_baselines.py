@@ -31,15 +31,13 @@ import equinox as eqx
 import numpy as np
 
 from .dynamics import (
-    EXACT,
-    JaxOps,
     RoadInput,
     StaticReference,
     generalized_forces,
     masses,
     n_dof,
 )
-from .equilibrium import static_equilibrium
+from .equilibrium import solve_static
 from .terrain import _interpolate
 from .integrate import LEAD_FT, Road, run_length
 from .vehicle import Vehicle
@@ -160,7 +158,7 @@ class Baseline:
         # ground, shifted onto the first bridged point; sprocket and hitch referenced
         # to their static heights.
         if q_static is None:
-            q_static, _ = static_equilibrium(vehicle, JaxOps(EXACT))
+            q_static, _ = solve_static(vehicle)
         q0 = np.asarray(q_static, float).copy()
         q0[: 2 + nw] += self.wz[0]
         q0[1] = float(np.asarray(q_static)[1])

@@ -595,12 +595,10 @@ def baselines(sizes: Sizes, progress, ctx: dict) -> dict:
     The run is item 1's (the jeep over BUMPS3 at 10 mph), whole or its first
     ``sizes.baseline_steps`` samples; ridejax's figure is item 1's latency.
     """
-    import jax
     import numpy as np
 
     from . import _baselines
-    from .dynamics import EXACT, JaxOps
-    from .equilibrium import static_equilibrium
+    from .equilibrium import solve_static
     from .integrate import DEFAULT_DT, make_road, steps_for
     from .run import load_terrain, load_vehicle
     from .units import MPH
@@ -639,7 +637,7 @@ def baselines(sizes: Sizes, progress, ctx: dict) -> dict:
                           "simulated_s_per_s": single["simulated_s_per_s"], "metrics": m,
                           "errors": _errors(m, ref_m) if ref_m else None}
 
-    q_static = np.asarray(jax.jit(lambda v: static_equilibrium(v, JaxOps(EXACT))[0])(veh))
+    q_static = np.asarray(solve_static(veh)[0])
     runs = [("solve_ivp_rk45_rtol1e-6", "scipy solve_ivp RK45, rtol 1e-6, atol 1e-6",
              lambda f: _baselines.solve_ivp_run(f, n_steps=n, rtol=1e-6, atol=1e-6))]
     if sizes.tight_solve_ivp:

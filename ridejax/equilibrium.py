@@ -50,8 +50,11 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._aot import kept
 from .dynamics import (
+    EXACT,
     JaxOps,
+    Smoothing,
     RoadInput,
     StaticReference,
     generalized_forces,
@@ -59,9 +62,9 @@ from .dynamics import (
     n_dof,
     suspension_deflections,
 )
-from .vehicle import Vehicle
+from .vehicle import Vehicle, physics_only
 
-__all__ = ["static_equilibrium"]
+__all__ = ["static_equilibrium", "solve_static"]
 
 # Load steps of 1/16 of the static load: a spring's load rises ~6 % a stage, so each
 # stage starts with the other springs balanced and only the moving one shapes V.
@@ -296,3 +299,25 @@ def static_equilibrium(
     q0 = q_star - jnp.linalg.solve(jac, residual(q_star, bare))
     res = jnp.max(jnp.abs(residual(jax.lax.stop_gradient(q0), bare_ng)))
     return q0, res
+
+
+@kept
+def _solved(vehicle: Vehicle, smoothing: Smoothing):
+    return static_equilibrium(vehicle, JaxOps(smoothing))
+
+
+def solve_static(vehicle: Vehicle, smoothing: Smoothing = EXACT):
+    """:func:`static_equilibrium` of a concrete vehicle, from one shared compiled program.
+
+    The loading search is most of what compiling a run costs (~4 s of XLA time for the
+    jeep, growing with the wheel count); inside every kernel that solved it, it was
+    compiled again.  Eager callers (the validation, the levelling, eager runs, sweeps)
+    take the state from here instead: one program per vehicle structure and smoothing
+    (labels stripped, kept on disk with the compilation cache), and the kernels take
+    ``(q, residual)`` as data.  No gradient flows through the result; under a trace
+    (a vehicle being differentiated or batched) call :func:`static_equilibrium`.
+
+    Returns:
+        ``(q0, residual)`` as :func:`static_equilibrium`: ``(ndof,)`` ft/rad and lb.
+    """
+    return _solved(physics_only(vehicle), smoothing)

@@ -59,7 +59,7 @@ from .dynamics import (
     n_dof,
     unstack,
 )
-from .equilibrium import static_equilibrium
+from .equilibrium import solve_static, static_equilibrium
 from .errors import InputError
 from .terrain import Terrain
 from .vehicle import Vehicle, physics_only
@@ -247,7 +247,16 @@ def simulate(
         raise ValueError(f"save must be 'all' or 'driver', not {save!r}")
     if _concrete((vehicle, road, speed)):
         return _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save)
-    run = _setup(vehicle, road, speed, dt, smoothing, n_steps)
+    return simulate_run(vehicle, road, speed, dt, n_steps, smoothing, save, checkpoint,
+                        unroll)
+
+
+def simulate_run(vehicle, road, speed, dt, n_steps, smoothing, save="all", checkpoint=False,
+                 unroll=1, static=None) -> Trajectory:
+    """:func:`simulate` under a trace, with the static solve's ``(q, residual)`` given as
+    data when the caller has it (:func:`ridejax.equilibrium.solve_static`; no gradient
+    flows through it).  For the package's kernels (sweeps)."""
+    run = _setup(vehicle, road, speed, dt, smoothing, n_steps, static=static)
     if checkpoint == "adjoint":
         from .adjoint import adjoint_samples, supported
 
@@ -267,7 +276,6 @@ def _trajectory(run: _Run, out, n: int, dt: float, save: str) -> Trajectory:
     else:
         q, v, acc, driver, road_h = out
     ts = jnp.arange(n) * dt
-    ts = jnp.arange(run.n_steps) * dt
     return Trajectory(
         ts=ts,
         q=q,
@@ -393,7 +401,7 @@ def _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save) -> Traje
     speed = jnp.asarray(speed, dtype=float)
     n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
     road = _bucketed(road)
-    carry, static = _start(veh, road, speed, float(dt), smoothing, None)
+    carry, static = _start(veh, road, speed, float(dt), smoothing, solve_static(veh, smoothing))
     parts = []
     for b in range(math.ceil(n / BLOCK_STEPS)):
         carry, out = _block(veh, road, speed, static, carry,

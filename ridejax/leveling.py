@@ -41,21 +41,17 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
 from .curves import PiecewiseLinear
-from .dynamics import EXACT, JaxOps, suspension_deflections
-from .equilibrium import static_equilibrium
+from .dynamics import suspension_deflections
+from .equilibrium import solve_static
 from .errors import InputError
 from .units import INCH
 from .vehicle import CardOptions, Vehicle
 
 __all__ = ["StaticState", "jounce_stop_ft", "static_state", "level_vehicle"]
-
-# One compile per vehicle layout instead of an eager Newton loop (seconds per call).
-_static_equilibrium = eqx.filter_jit(static_equilibrium)
 
 # A static solve leaving more than this fraction of the weight unbalanced has failed
 # (springs that cannot carry the load); 40 Newton steps leave ~1e-10 lb when it works.
@@ -97,7 +93,7 @@ def static_state(vehicle: Vehicle) -> StaticState:
         InputError: the static solve does not balance (the springs cannot carry the
             vehicle, e.g. a curve that never reaches the load).
     """
-    q, res = _static_equilibrium(vehicle, JaxOps(EXACT))
+    q, res = solve_static(vehicle)
     q = np.asarray(q, float)
     res = float(res)
     weight = float(vehicle.sprung_weight + vehicle.unsprung_weight)

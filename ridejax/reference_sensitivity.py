@@ -47,8 +47,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .design import DesignSpace
-from .dynamics import EXACT, JaxOps, RoadInput, StaticReference, generalized_forces, n_dof
-from .equilibrium import static_equilibrium
+from .dynamics import RoadInput, StaticReference, generalized_forces, n_dof
+from .equilibrium import solve_static
 from .errors import InputError
 from .integrate import DEFAULT_DT, Road, make_road, run_length
 from .reference import _CasadiOps, _cut_grid, _masses, _road_at, road_kink_times
@@ -148,7 +148,7 @@ def exact_sensitivities(
     zero = ca.SX(0.0)
 
     # Static equilibrium: value from the JAX exact solve, derivative by the IFT here.
-    q_static = np.asarray(static_equilibrium(vehicle, JaxOps(EXACT))[0], float)
+    q_static = np.asarray(solve_static(vehicle)[0], float)
     q = ca.SX.sym("q", nd)
     v0 = ca.SX.zeros(nd)
     level = RoadInput(ca.SX.zeros(nw), ca.SX.zeros(nw), zero)

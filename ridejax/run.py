@@ -24,6 +24,7 @@ from . import validate as _validate
 from ._aot import kept
 from ._io import atomic_savez, load_npz
 from .dynamics import EXACT, Smoothing
+from .equilibrium import solve_static
 from .errors import InputError
 from .integrate import (
     BLOCK_STEPS,
@@ -312,7 +313,8 @@ def ride(
         n = steps_for(vehicle, terrain, speed, dt)
         _validate.check_run_size(n, vehicle)
         static = ((check.static_q, check.static_residual_lb)
-                  if check is not None and smoothing == EXACT else None)
+                  if check is not None and smoothing == EXACT
+                  else solve_static(vehicle, smoothing))
         traj, streamed = _run_blocks(vehicle, road, speed, n, dt, smoothing, static)
         method = "rk4"
     if method == "rk4":

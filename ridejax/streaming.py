@@ -32,6 +32,7 @@ from jaxtyping import Array
 
 from ._aot import kept
 from .dynamics import EXACT, Smoothing
+from .equilibrium import solve_static
 from .integrate import (
     DEFAULT_DT,
     VALID_TOL_S,
@@ -195,11 +196,22 @@ def simulate_metrics(
         if isinstance(road, Terrain):
             road = make_road(vehicle, road)
         n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
-        return _eager(physics_only(vehicle), _bucketed(road), jnp.asarray(speed, dtype=float),
-                      jnp.asarray(n, jnp.int32), dt, smoothing, float(lowpass_hz))
+        veh = physics_only(vehicle)
+        return _eager(veh, _bucketed(road), jnp.asarray(speed, dtype=float),
+                      jnp.asarray(n, jnp.int32), dt, smoothing, float(lowpass_hz),
+                      solve_static(veh, smoothing))
+    return metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint, lowpass_hz)
+
+
+def metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint=False,
+                lowpass_hz=30.0, static=None) -> dict:
+    """:func:`simulate_metrics` under a trace, with the static solve's ``(q, residual)``
+    given as data when the caller has it (:func:`ridejax.equilibrium.solve_static`: the
+    compiled kernel then holds no static search; no gradient flows through it).  For the
+    package's eager kernels and sweeps."""
     dynamic = n_steps is not None and not isinstance(n_steps, int | np.integer)
     run = _setup(vehicle, road, speed, dt, smoothing, None if dynamic else n_steps,
-                 size=not dynamic)
+                 size=not dynamic, static=static)
     meter = RideAccumulator.of(run, dt, lowpass_hz)
 
     def body(k, carry):
@@ -218,6 +230,6 @@ def simulate_metrics(
 
 
 @kept
-def _eager(vehicle, road, speed, n_steps, dt, smoothing, lowpass_hz):
-    return simulate_metrics(vehicle, road, speed, dt=dt, n_steps=n_steps,
-                            smoothing=smoothing, lowpass_hz=lowpass_hz)
+def _eager(vehicle, road, speed, n_steps, dt, smoothing, lowpass_hz, static):
+    return metrics_run(vehicle, road, speed, dt, n_steps, smoothing, False, lowpass_hz,
+                       static)

@@ -56,8 +56,10 @@ from . import metrics
 from ._aot import kept
 from .dynamics import EXACT, Smoothing, n_dof
 from .errors import InputError
-from .integrate import DEFAULT_DT, LEAD_FT, Road, Trajectory, make_road, simulate, steps_for
-from .streaming import simulate_metrics
+from .equilibrium import solve_static
+from .integrate import (DEFAULT_DT, LEAD_FT, Road, Trajectory, make_road, simulate_run,
+                        steps_for)
+from .streaming import metrics_run
 from .terrain import Terrain, rms_roughness_in
 from .units import MPH
 from .validate import physics_only
@@ -194,32 +196,40 @@ def trace_count() -> int:
     return _TRACES[0]
 
 
-def _one_run(vehicle, road, speed, dt, n_steps, smoothing, metric_fn):
+def _one_run(vehicle, road, speed, dt, n_steps, smoothing, metric_fn, static):
     if metric_fn is ride_metrics:
         # The same numbers, accumulated in the time loop: no stored signal, 1.6x faster
         # batched (ridejax.streaming), and every dof checked.  n_steps may be a runtime
         # value here (one kernel for every run length).
-        return simulate_metrics(vehicle, road, speed, dt=dt, n_steps=n_steps,
-                                smoothing=smoothing)
-    traj = simulate(vehicle, road, speed, dt=dt, n_steps=n_steps, smoothing=smoothing,
-                    checkpoint=False, save="driver")
+        return metrics_run(vehicle, road, speed, dt, n_steps, smoothing, static=static)
+    traj = simulate_run(vehicle, road, speed, dt, n_steps, smoothing, "driver",
+                        static=static)
     return metric_fn(traj)
 
 
 @eqx.filter_jit
-def _kernel(vehicle, roads, speeds, dt, n_steps, smoothing, metric_fn):
+def _kernel(vehicle, roads, speeds, dt, n_steps, smoothing, metric_fn, static):
     _TRACES[0] += 1  # runs at trace time only
-    run = lambda r, v: _one_run(vehicle, r, v, dt, n_steps, smoothing, metric_fn)  # noqa: E731
+    run = lambda r, v: _one_run(vehicle, r, v, dt, n_steps, smoothing, metric_fn,  # noqa: E731
+                                static)
     return jax.vmap(run)(roads, speeds)
 
 
 @kept
-def _streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing):
+def _streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing, static):
     """The default metrics with the chunk's step count as data (one trace per shape)."""
     _TRACES[0] += 1  # runs at trace time only
-    run = lambda r, v: simulate_metrics(vehicle, r, v, dt=dt, n_steps=n_steps,  # noqa: E731
-                                        smoothing=smoothing)
+    run = lambda r, v: metrics_run(vehicle, r, v, dt, n_steps, smoothing,  # noqa: E731
+                                   static=static)
     return jax.vmap(run)(roads, speeds)
+
+
+def _static_of(vehicle, smoothing, repl):
+    """The shared static solve, replicated, for a concrete vehicle; None under a trace
+    (the kernel then solves it, and its gradient flows)."""
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(vehicle)):
+        return None
+    return jax.device_put(solve_static(vehicle, smoothing), repl)
 
 
 def _mesh(devices=None) -> jax.sharding.Mesh:
@@ -273,10 +283,12 @@ def batched_metrics(
     # only in them share the compiled kernel.
     vehicle = jax.tree.map(lambda x: jax.device_put(x, repl) if eqx.is_array(x) else x,
                            physics_only(vehicle))
+    static = _static_of(vehicle, smoothing, repl)
     if metric_fn is ride_metrics and not isinstance(n_steps, int | np.integer):
         steps = jax.device_put(jnp.asarray(n_steps, jnp.int32), repl)
-        return _streaming_kernel(vehicle, roads, speeds, steps, float(dt), smoothing)
-    return _kernel(vehicle, roads, speeds, float(dt), int(n_steps), smoothing, metric_fn)
+        return _streaming_kernel(vehicle, roads, speeds, steps, float(dt), smoothing, static)
+    return _kernel(vehicle, roads, speeds, float(dt), int(n_steps), smoothing, metric_fn,
+                   static)
 
 
 # -- sweeps over a grid ------------------------------------------------------------------
@@ -443,6 +455,7 @@ class Plan:
         self._repl = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
         self._vehicle = jax.tree.map(lambda x: jax.device_put(x, self._repl)
                                      if eqx.is_array(x) else x, physics_only(vehicle))
+        self._static = _static_of(self._vehicle, self.smoothing, self._repl)
         self._host = jax.tree.map(np.asarray, self.stacked)
 
     def _chunk(self, sel, speeds_ftps, n):
@@ -452,9 +465,9 @@ class Plan:
         if self.runtime_steps:
             steps = jax.device_put(np.int32(n), self._repl)
             return _streaming_kernel(self._vehicle, roads, speeds, steps, self.dt,
-                                     self.smoothing)
+                                     self.smoothing, self._static)
         return _kernel(self._vehicle, roads, speeds, self.dt, int(n), self.smoothing,
-                       self.metric_fn)
+                       self.metric_fn, self._static)
 
     def n_chunks(self, n_runs: int) -> int:
         return math.ceil(n_runs / self.chunk_size)

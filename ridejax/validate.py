@@ -31,7 +31,6 @@ import dataclasses
 import math
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -48,7 +47,7 @@ from .dynamics import (
     suspension_deflections,
     vector_field,
 )
-from .equilibrium import static_equilibrium
+from .equilibrium import solve_static
 from .errors import InputError, SimulationError, warn
 from .integrate import DEFAULT_DT, Trajectory
 from .terrain import Terrain
@@ -256,8 +255,8 @@ def _stiffest(vehicle: Vehicle) -> Vehicle:
 
 
 @kept
-def _linearise(vehicle: Vehicle):
-    """Static state, its residual, deflections, and the Jacobians of the vector field.
+def _linearise(vehicle: Vehicle, q0):
+    """Deflections at the static state ``q0`` and the Jacobians of the vector field.
 
     The Jacobian ``d vector_field / d y`` at the static state (ground level at 0) is
     taken twice: with the vehicle's own curves (the segments it rests on) and with every
@@ -265,7 +264,6 @@ def _linearise(vehicle: Vehicle):
     ground, which bounds the fastest mode a run can reach (a wheel on its jounce stop).
     """
     ops = JaxOps(EXACT)
-    q0, residual = static_equilibrium(vehicle, ops)
     nd, nw = n_dof(vehicle), vehicle.n_wheels
     zero = jnp.zeros(())
     sp, hi = vehicle.sprocket, vehicle.hitch
@@ -283,7 +281,7 @@ def _linearise(vehicle: Vehicle):
     hit = RoadInput(jnp.zeros(nw), jnp.zeros(nw),
                     (sp.clearance + 1e-3) if sp is not None else zero)
     deflection, _ = suspension_deflections(q0, jnp.zeros(nd), vehicle, ops)
-    return q0, residual, deflection, jac(vehicle, level), jac(_stiffest(vehicle), hit)
+    return deflection, jac(vehicle, level), jac(_stiffest(vehicle), hit)
 
 
 def _fastest(jac: np.ndarray, vehicle: Vehicle, case: str, margin: float) -> ModeInfo:
@@ -489,13 +487,15 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
         _check_curve(c, label, kind, one_way, err, note)
 
     # The static state and the linearisation.
-    q0, residual, defl, j_static, j_stiff = (
-        np.asarray(a, float) for a in _linearise(physics_only(v)))
-    residual = float(residual)
+    # The static solve is its own program, shared with the run (ridejax.equilibrium).
+    q0, residual = solve_static(v)
+    q0, residual = np.asarray(q0, float), float(residual)
     weight = _f(v.sprung_weight) / 2 + sum(_f(w.weight) for w in v.wheels)
-    tire_defl = -q0[2 : 2 + n]
     if not (np.all(np.isfinite(q0)) and residual <= 1e-6 * weight):
         raise _no_static(v, x, residual, err)
+    defl, j_static, j_stiff = (np.asarray(a, float)
+                               for a in _linearise(physics_only(v), jnp.asarray(q0)))
+    tire_defl = -q0[2 : 2 + n]
     # The run starts from this state: it must be one the divergence check accepts.
     for i in range(n):
         for what, d, field in (("tire", tire_defl[i], f"wheel {i + 1} tire spring"),

@@ -21,21 +21,18 @@ from ridejax import cards, cli
 from ridejax.bcret import CurveData, WheelData, assemble
 from ridejax.datacheck import CheckResult, data_check
 from ridejax.dynamics import suspension_deflections
-from ridejax.equilibrium import static_equilibrium
+from ridejax.equilibrium import solve_static
 from ridejax.errors import InputError
-from ridejax.leveling import _static_equilibrium, level_vehicle
+from ridejax.leveling import level_vehicle
 from ridejax.units import INCH
 
 TRAVEL_IN = (5.0, 4.0)
 
 
-# The solver, jitted: ridejax.leveling's wrapper of the same static_equilibrium, shared
-# only so each vehicle layout compiles once (it holds none of the leveling logic).
-assert _static_equilibrium.__wrapped__ is static_equilibrium
-
-
 def static(vehicle):
-    q, res = _static_equilibrium(vehicle)
+    # The package's shared compiled static solve (ridejax.equilibrium.solve_static, one
+    # program per vehicle layout); it holds none of the leveling logic.
+    q, res = solve_static(vehicle)
     d, _ = suspension_deflections(q, jnp.zeros_like(q), vehicle)
     return np.asarray(q), np.asarray(d), float(res)
 
