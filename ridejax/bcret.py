@@ -9,8 +9,12 @@ lb/in and lb-s/in, tire rates, the rolling radius.  This module is that data ent
   :func:`input`: shows a prompt, returns the answer, raises :class:`EOFError` at the end)
   and an *output function* (one line of text), so a test can script it and the CLI can
   run it on a terminal.  Every answer is checked at once; a typo or an out-of-range
-  value is answered with a one-line reason and the question is asked again.  Input that
-  ends early raises :class:`DialogueEnded`, never a traceback.
+  value is answered with a one-line reason and the question is asked again (with
+  ``strict``, for answers piped from a file, the first refused answer raises
+  :class:`AnswerRefused` instead: a re-asked question would shift every later answer
+  onto the wrong question).  Input that ends early raises :class:`DialogueEnded`,
+  never a traceback.  With ``validate``, the finished vehicle goes through the physical
+  validation before it is returned; a refusal names the question to correct.
 * :func:`read_spec` reads the same data from a TOML file whose keys carry their units
   (``sprung_weight_lb = 2710``, ``x_in = 44``); every error names the TOML key.
 * :func:`classic_round` rounds what BCRET converted (inches to feet, lb/in to lb/ft,
@@ -26,8 +30,15 @@ Choices where the report is silent (ours):
   it, the others behind (a rear wheel may also be typed negative).
 * A curve of one segment is a straight line: a spring asks its slope and its force at
   zero deflection, a damper only its slope (zero force at rest).
-* After a damper curve, "ONE-WAY DAMPER (COMPRESSION ONLY)": the card's DMPTYP 1 or 2
-  (the Appendix I transcript does not show the question; its file has DMPTYP 2).
+* The damper type is carried by the damping curve itself, as in the report's session
+  (which asks no damper-type question): -1 segments is no damper (DMPTYP 0); a curve
+  whose force is zero at every rebound rate (initial slope 0 and no force at any
+  breakpoint <= 0 in/s) is compression only (DMPTYP 1); any other is two-way (DMPTYP
+  2).  The model's one-way damper gives exactly that curve's force, so the choice only
+  labels the card.
+* The fifth-wheel hitch (card 13) is asked only when the last question calls for it:
+  "IS A BUMPER OR SPROCKET TO BE INCLUDED" takes 0 (neither, the report's answer), 1
+  (bumper or sprocket), 2 (fifth-wheel hitch) or 3 (both).
 * Tandem (walking-beam) pairs are given by their front wheel and the beam's pitch
   inertia; the pivot is midway between the two wheels and the arm half their spacing
   (the model's beam has one arm for both wheels).
@@ -54,6 +65,7 @@ from .units import INCH, KILOGRAM, LB_PER_IN, LB_S_PER_IN, METRE, NEWTON
 from .vehicle import CardOptions, Damper, Hitch, Sprocket, Tandem, Vehicle, Wheel
 
 __all__ = [
+    "AnswerRefused",
     "DialogueEnded",
     "CurveData",
     "WheelData",
@@ -82,6 +94,21 @@ class DialogueEnded(Exception):
     def __init__(self, question: str):
         self.question = question
         super().__init__(f"input ended at the question {question!r}")
+
+
+class AnswerRefused(Exception):
+    """An answer refused when answers are not re-asked (``strict``: piped input).
+
+    Attributes:
+        question: the question it answered (prompt text).
+        answer: the answer as typed.
+        reason: why it was refused (one line).
+        number: its position in the input, 1-based (the line of an answer file).
+    """
+
+    def __init__(self, question: str, answer: str, reason: str, number: int):
+        self.question, self.answer, self.reason, self.number = question, answer, reason, number
+        super().__init__(f"answer {number} {answer!r} to {question!r} refused: {reason}")
 
 
 class _Reject(ValueError):
@@ -306,12 +333,55 @@ def _yes(text: str) -> bool:
 
 
 class _Asker:
-    """Ask until an answer parses and passes its check."""
+    """Ask until an answer parses and passes its check.
 
-    def __init__(self, input_fn: InputFn, output_fn: OutputFn):
-        self.input = input_fn
+    ``strict``: the first refused answer raises :class:`AnswerRefused` (piped answers:
+    asking again would read the next line, meant for the next question).  ``replay``:
+    ``(prompt, answer)`` pairs answered again without input (shown as answered), for a
+    dialogue re-entered from a later question; ``defaults``: earlier answers offered by
+    ``(prompt, occurrence)``, taken on an empty answer.  ``asked`` records every
+    accepted ``(prompt, answer)``; ``count`` the answers read.
+    """
+
+    def __init__(self, input_fn: InputFn, output_fn: OutputFn, *, strict: bool = False,
+                 replay: Sequence[tuple[str, str]] = (),
+                 defaults: dict[tuple[str, int], str] | None = None):
+        self._input = input_fn
         self.out = output_fn
+        self.strict = strict
         self.no_previous_damper = True  # "0 = previous" needs a damper curve before
+        self.count = 0
+        self.asked: list[tuple[str, str]] = []
+        self._replay = list(replay)
+        self._defaults = dict(defaults or {})
+        self._seen: dict[str, int] = {}
+
+    def input(self, prompt: str) -> str:
+        """One answer: replayed, or read (an empty answer takes the offered default)."""
+        if self._replay:
+            p, text = self._replay.pop(0)
+            if p == prompt:
+                self.out(prompt + text)
+                return text
+            self._replay = []  # the dialogue took another path: ask from here on
+        occurrence = self._seen.get(prompt, 0)
+        default = self._defaults.get((prompt, occurrence))
+        shown = prompt if default is None else f"{prompt}[{default}] "
+        self.count += 1
+        text = self._input(shown)
+        if default is not None and not text.strip():
+            return default
+        return text
+
+    def accepted(self, prompt: str, text: str) -> None:
+        self._seen[prompt] = self._seen.get(prompt, 0) + 1
+        self.asked.append((prompt, text))
+
+    def refuse(self, prompt: str, text: str, reason: str) -> None:
+        """Say why an answer is refused, or raise :class:`AnswerRefused` if ``strict``."""
+        if self.strict:
+            raise AnswerRefused(prompt.strip(), text, reason, self.count)
+        self.out(f"  ** {reason}; please answer again")
 
     def ask(self, prompt: str, parse: Callable[[str], object], help: str | None = None):
         while True:
@@ -323,9 +393,12 @@ class _Asker:
                 self.out(help)
                 continue
             try:
-                return parse(text)
+                value = parse(text)
             except _Reject as r:
-                self.out(f"  ** {r}; please answer again")
+                self.refuse(prompt, text, str(r))
+                continue
+            self.accepted(prompt, text)
+            return value
 
     def numbers(self, prompt, count, what, check=None, help=None, ints=False):
         def parse(text):
@@ -342,6 +415,29 @@ class _Asker:
 
     def yes(self, prompt, help=None) -> bool:
         return self.ask(prompt, _yes, help)
+
+
+def compression_only(c: CurveData) -> bool:
+    """True for a damping curve with no force at any rebound rate (DMPTYP 1).
+
+    The force below the first breakpoint follows the initial slope, so the curve is
+    zero for every rate <= 0 when that slope is 0 and every breakpoint at a rate <= 0
+    has zero force (and at least one breakpoint is at a rate <= 0, pinning the level).
+    A straight line (no breakpoints) through zero pushes both ways.
+    """
+    if not c.knots or c.initial_slope != 0.0:
+        return False
+    rebound = [f for x, f in c.knots if x <= 0.0]
+    return bool(rebound) and all(f == 0.0 for f in rebound)
+
+
+def _extras(text: str) -> int:
+    t = text.strip().lower()
+    codes = {"0": 0, "n": 0, "no": 0, "1": 1, "y": 1, "yes": 1, "2": 2, "3": 3}
+    if t not in codes:
+        raise _Reject("answer 0 (neither), 1 (bumper or sprocket), 2 (fifth-wheel hitch) "
+                      "or 3 (both)")
+    return codes[t]
 
 
 def _at_least(lo: float, what: str, strict: bool = False):
@@ -410,21 +506,137 @@ def _ask_curve(a: _Asker, kind: str, i: int) -> CurveData | str | None:
     return CurveData(init * ss, tuple(knots), final * ss)
 
 
-def run_dialogue(input_fn: InputFn, output_fn: OutputFn) -> Vehicle:
+class DataRefused(Exception):
+    """The finished vehicle failed the physical validation (``strict`` dialogue).
+
+    Attributes:
+        reason: the validation's message (names the card field).
+        question: the question whose answer to correct (prompt text).
+        error: the :class:`~ridejax.errors.InputError` raised by the validation.
+    """
+
+    def __init__(self, reason: str, question: str, error: InputError):
+        self.reason, self.question, self.error = reason, question, error
+        super().__init__(f"{reason} (answered at {question!r})")
+
+
+def run_dialogue(input_fn: InputFn, output_fn: OutputFn, *, strict: bool = False,
+                 validate: Callable[[Vehicle], None] | None = None,
+                 asker: _Asker | None = None) -> Vehicle:
     """The BCRET data-entry dialogue (TR 12413 Appendix I), in engineering units.
 
     Args:
         input_fn: shows a prompt and returns one answer (like :func:`input`); raises
             :class:`EOFError` when the answers run out.
         output_fn: writes one line for the user (re-ask reasons, notes).
+        strict: refuse, do not re-ask: the first refused answer raises
+            :class:`AnswerRefused` (for answers piped from a file).
+        validate: called with the finished vehicle; an
+            :class:`~ridejax.errors.InputError` it raises (the physical validation,
+            :func:`ridejax.validate.validate_vehicle`) names a card field, which is
+            traced back to the question that set it.  Not ``strict``: the reason and
+            the question are shown and the dialogue is taken up again at that question
+            (earlier answers kept, later ones offered: Enter keeps them); ``strict``:
+            :class:`DataRefused`.
+        asker: the :class:`_Asker` to use (a session that goes on after the dialogue
+            keeps counting its answers); default: a new one on ``input_fn``.
 
     Returns:
         The vehicle, in model units, not rounded (see :func:`classic_round`).
 
     Raises:
         DialogueEnded: the input ended before the last question.
+        AnswerRefused: ``strict`` and an answer failed its check.
+        DataRefused: ``strict`` and the finished vehicle failed ``validate``.
     """
-    a = _Asker(input_fn, output_fn)
+    a = asker if asker is not None else _Asker(input_fn, output_fn, strict=strict)
+    while True:
+        start = len(a.asked)
+        vehicle = _dialogue(a)
+        asked = a.asked[start:]
+        if validate is None:
+            return vehicle
+        try:
+            validate(vehicle)
+            return vehicle
+        except InputError as e:
+            k = question_for(e.field, asked, e.expected)
+            reason = e.expected if e.field is None else f"{e.field}: {e.expected}"
+            question = asked[k][0].strip()
+            if a.strict:
+                raise DataRefused(reason, question, e) from None
+            output_fn(f"  ** the data fail the physical check: {reason}")
+            output_fn(f"  ** please correct the answer to {question!r}; the answers after "
+                      "it are offered again (Enter keeps one)")
+            # Offered by (prompt, occurrence) over the whole pass, as the asker counts
+            # them; the answer to correct is not offered (Enter would keep it).
+            defaults: dict[tuple[str, int], str] = {}
+            seen: dict[str, int] = {}
+            for j, (p, text) in enumerate(asked):
+                if j > k:
+                    defaults[(p, seen.get(p, 0))] = text
+                seen[p] = seen.get(p, 0) + 1
+            a._replay = list(asked[:k])
+            a._defaults = defaults
+            a._seen = {}
+            a.no_previous_damper = True
+
+
+_FIELD_QUESTION = [
+    (r"WS|static equilibrium", "SPRUNG & UNSPRUNG WEIGHT"),
+    (r"MW\((\d+)\)", "WEIGHT OF WHEEL {0} "),
+    (r"J|XC|YC", "PITCH MOMENT"),
+    (r"N|NCG", "NO. OF WHEELS"),
+    (r"L\((\d+)\)", "WHEEL NO. {0} "),
+    (r"(?:TNDJ|LWB|LK)\((\d+)\)", "TANDEM {0}:"),
+    (r"DIAM", "ROLLING RADIUS"),
+    (r"SPRCL|SPROC|SPRK", "SPROCKET CLEARANCE"),
+    (r"CGHT|SRHT|DRHT", "HITCH POSITION"),
+]
+
+
+def question_for(field: str | None, asked: Sequence[tuple[str, str]],
+                 expected: str = "") -> int:
+    """Index in ``asked`` of the question that set a validation field.
+
+    ``wheel i spring`` (``damper``, ``tire ...``) is the curve wheel ``i`` uses: its
+    own, or the last one entered before it ("0 FOR PREVIOUS CURVE").  A spring or tire
+    that cannot carry its static load may as well be a weight typed wrong (1e9 lb): the
+    weights question comes first, so the dialogue is taken up there.  Unknown fields:
+    the first data question.
+    """
+    def find(prefix: str) -> int | None:
+        return next((k for k, (p, _) in enumerate(asked) if p.startswith(prefix)), None)
+
+    weights = find("SPRUNG & UNSPRUNG WEIGHT")
+    first = weights if weights is not None else 0
+    if field is None:
+        return first
+    if m := re.fullmatch(r"wheel (\d+) (spring|damper|tire spring|tire damper)", field):
+        i, kind = int(m.group(1)), m.group(2)
+        pattern = {"spring": r"NO\. OF SEGMENTS IN SPRING CURVE (\d+) ",
+                   "damper": r"NO\. OF SEGMENTS IN DAMPING CURVE (\d+) ",
+                   "tire spring": r"TIRE (\d+) SPRING", "tire damper": r"TIRE (\d+) SPRING"}
+        best = None
+        for k, (p, text) in enumerate(asked):
+            mm = re.match(pattern[kind], p)
+            if mm and int(mm.group(1)) <= i and text.strip() not in ("0",):
+                best = k
+        if best is None:
+            return first
+        load = any(w in expected for w in ("static", "load", "carry", "weight", "WS"))
+        return min(best, first) if load and kind in ("spring", "tire spring") else best
+    for pattern, prefix in _FIELD_QUESTION:
+        if m := re.fullmatch(pattern, field):
+            k = find(prefix.format(*m.groups()))
+            if k is not None:
+                return k
+    return first
+
+
+def _dialogue(a: _Asker) -> Vehicle:
+    """The questions, asked through ``a`` (see :func:`run_dialogue`)."""
+    output_fn = a.out
 
     def name_parse(t):
         r = _check_name(t)
@@ -481,8 +693,10 @@ def run_dialogue(input_fn: InputFn, output_fn: OutputFn) -> Vehicle:
             total = math.fsum(weights)
             if abs(total - half) <= 1e-3 * half:
                 break
-            output_fn(f"  ** the wheel weights sum to {total:g} lb, not half the unsprung "
-                      f"weight ({half:g} lb); please give them again")
+            last = f"WEIGHT OF WHEEL {n} (LBS, ONE SIDE) ? "
+            a.refuse(last, a.asked[-1][1],
+                     f"the wheel weights sum to {total:g} lb, not half the unsprung weight "
+                     f"({half:g} lb); give them again from wheel 1")
 
     tandems: list[tuple[int, float]] = []
     for k in range(nt):
@@ -504,8 +718,7 @@ def run_dialogue(input_fn: InputFn, output_fn: OutputFn) -> Vehicle:
         one_way = False
         if isinstance(damper, CurveData):
             a.no_previous_damper = False
-            one_way = a.yes("ONE-WAY DAMPER, COMPRESSION ONLY (YES=1) ? ",
-                            "1: the damper acts only in jounce (DMPTYP 1); 0: both ways.")
+            one_way = compression_only(damper)
         elif damper is None:
             one_way = next(w.one_way for w in reversed(wheels)
                            if isinstance(w.damper, CurveData) or w.damper is None)
@@ -524,8 +737,12 @@ def run_dialogue(input_fn: InputFn, output_fn: OutputFn) -> Vehicle:
 
     radius = a.number("ROLLING RADIUS (INCHES) ? ", "inches", _at_least(0.0, "the radius"),
                       "Tire bridging: rolling radius (road wheel + track for tracks); 0 = off.")
+    extras = a.ask("IS A BUMPER OR SPROCKET TO BE INCLUDED (YES=1; FIFTH WHEEL HITCH=2; "
+                   "BOTH=3) ? ", _extras,
+                   "0: neither; 1: a bumper or sprocket (card 12); 2: a fifth-wheel hitch "
+                   "(card 13); 3: both.")
     sprocket = None
-    if a.yes("IS A BUMPER OR SPROCKET TO BE INCLUDED (YES=1) ? "):
+    if extras in (1, 3):
         cl, sx, sk = a.numbers(
             "SPROCKET CLEARANCE AT STATIC (IN), POSITION FROM CG (IN, + FORWARD) & SPRING "
             "RATE (LBS/IN) ? ", 3, "in, in, lb/in",
@@ -533,7 +750,7 @@ def run_dialogue(input_fn: InputFn, output_fn: OutputFn) -> Vehicle:
             "the clearance must be > 0 and the rate >= 0")
         sprocket = (cl * INCH, sx * INCH, sk * LB_PER_IN)
     hitch = None
-    if a.yes("IS A FIFTH WHEEL HITCH TO BE INCLUDED (YES=1) ? "):
+    if extras in (2, 3):
         hx, hk, hc = a.numbers(
             "HITCH POSITION FROM CG (IN, + FORWARD), SPRING RATE (LBS/IN) & DAMPING RATE "
             "(LBS/IN/SEC) ? ", 3, "in, lb/in, lb-s/in",

@@ -870,11 +870,23 @@ def _curve_texts(curve: PiecewiseLinear, field: str,
                 et.append(_fmt_f10(e[j], width))
         return st, ct, et
 
+    def printed(width: int):
+        # BCRET's own listing (Appendix I): segment ends F10.3 (.833, 1.200), which the
+        # reader snaps back to where the lines meet.  Taken only when it does so exactly.
+        st, ct, et = short(width)
+        for j in range(n - 1):
+            if sc_differ(st, j):
+                et[j] = _fmt_f10(round(float(e[j]), 3), width)
+        return st, ct, et
+
+    def sc_differ(st, j):
+        return float(st[j]) != float(st[j + 1])
+
     def full(width: int):
         return tuple([_fmt_f10(v, width) for v in a] for a in (s, c, e))
 
     fallback = None
-    for texts in (short(width), full(width)):
+    for texts in (printed(width), short(width), full(width)):
         try:
             back = from_card(*([float(t) for t in part] for part in texts), field=field)
         except InputError:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from importlib.resources import files
 
 import jax
@@ -22,7 +23,130 @@ from ridejax.errors import InputError
 
 DATA = files("ridejax") / "data"
 TRANSCRIPT = (DATA / "m151a1_transcript.txt").read_text().splitlines()
+"""The whole session: OPTIONS answer 0, the data-entry answers, OPTIONS answer -1."""
+ANSWERS = TRANSCRIPT[1:-1]
+"""The data-entry answers alone (what :func:`run_dialogue` asks)."""
 REPORT_FILE = cards.builtin_vehicle_path("m151a1")
+
+# TR 12413 Appendix I, the BCRET session as printed, with the reading notes' OCR
+# corrections (2710,410; 719,1,0; 40; 10,1430; 4200; -480; "JOUNCE", "TANDEMS",
+# "SLUG-FT^2", "8 OR 9", "STOP=-1") and the two OPTIONS answers, which the OCR lost,
+# put back: 0 (DATA ENTRY) and -1 (STOP; the program then prints STOP).
+REPORT_SESSION = """\
+BCRET, VEHIN
+OPTIONS: STOP=-1; DATA ENTRY=0; ZERO PITCH=4; DATA CHECK=8 OR 9
+0
+ENTER VEHICLE IDENTIFICATION:
+M151A1 1/4 TON TRUCK
+SPRING & UNSPRING WEIGHT ? 2710,410
+UNSPRING WEIGHT EVENLY DISTRIBUTED (YES=1) ? 1
+PITCH MOMENT (SLUG-FT^2) AND DRIVER (X,Y) (INCHES) ? 719,1,0
+NO. OF WHEELS, NO. OF WHEELS FORE OF CG, & NO. OF TANDEMS ? 2,1,0
+HORIZONTAL WHEEL POSITION FROM CG (IN INCHES) ?
+WHEEL NO.
+1 44
+2 40
+NO. OF SEGMENTS IN SPRING CURVE 1 (OR 0 FOR PREVIOUS CURVE) = 3
+INITIAL SLOPE (LBS/IN) ? 143
+BREAKPOINT 1 (INCHES,LBS) = 0,0
+BREAKPOINT 2 (INCHES,LBS) = 10,1430
+JOUNCE STOP SLOPE (LBS/IN) = 4200
+NO. OF SEGMENTS IN DAMPING CURVE 1 (OR 0=PREVIOUS CURVE; -1=NO DAMPING) 4
+INITIAL SLOPE (LBS/IN/SEC) = 0
+BREAKPOINT 1 (IN/SEC,LBS) = -34.8,-480
+BREAKPOINT 2 (IN/SEC,LBS) = 0,0
+BREAKPOINT 3 (IN/SEC,LBS) = 14.4,200
+FINAL SLOPE (LBS/IN/SEC) = 0
+SAVE CHARACTERISTICS FOR EACH WHEEL (YES=1) ? 1
+TIRE 1 SPRING & DAMPING RATES (LBS/IN & LBS/IN/SEC) ? 675,0.75
+NO. OF SEGMENTS IN SPRING CURVE 2 (OR 0 FOR PREVIOUS CURVE) = 0
+NO. OF SEGMENTS IN DAMPING CURVE 2 (OR 0=PREVIOUS CURVE; -1=NO DAMPING) 0
+ROLLING RADIUS (INCHES) = 16
+IS A BUMPER OR SPROCKET TO BE INCLUDED (YES=1) ? 0
+OPTIONS: STOP=-1; DATA ENTRY=0; ZERO PITCH=4; DATA CHECK=8 OR 9
+-1
+STOP
+"""
+
+# TR 12413 Appendix I, the vehicle file BCRET wrote, as printed, with the reading
+# notes' corrections (M151A1; card 4 003044221010; -480.0 twice; 0.0 for "0.9").
+REPORT_LISTING = """\
+M151A1 1/4 TON TRUCK
+     2710.      410.      719.      .083     0.000 2 1 0 0 0
+     3.667     3.333
+003044221010
+   0   0   1   2   1   1   0    09/07/78
+     1716.     1716.    50400.
+        0.        0.   -40570.
+     0.000      .833   100.000
+       0.0     165.5     166.7       0.0
+    -480.0       0.0        0.     200.0
+    -2.900     0.000     1.200   100.000
+     8100.
+        0.
+      100.
+       9.0
+       0.0
+      100.
+       0.0     165.5     166.7       0.0
+    -480.0       0.0        0.     200.0
+    -2.900     0.000     1.200   100.000
+      32.0
+"""
+
+
+def session_answers(text: str) -> list[str]:
+    """What the engineer typed in a printed BCRET session, in order.
+
+    The answer to an OPTIONS line or to ENTER VEHICLE IDENTIFICATION is the next line;
+    under "WHEEL NO." each line is the wheel number and its answer; elsewhere the
+    answer follows the question's last '?', '=' or ')' outside parentheses.
+    """
+    lines = text.splitlines()
+    out: list[str] = []
+    k = 1  # line 0 is the command that started the program
+    while k < len(lines):
+        line = lines[k]
+        if line.startswith("OPTIONS:") or line.startswith("ENTER VEHICLE IDENTIFICATION"):
+            out.append(lines[k + 1].strip())
+            k += 2
+            continue
+        if line.strip() == "STOP":
+            break
+        wheel = re.fullmatch(r"\s*\d+\s+(\S+)\s*", line)
+        if wheel:
+            out.append(wheel.group(1))
+        else:
+            depth, cut = 0, 0
+            for j, ch in enumerate(line):
+                depth += ch == "("
+                depth -= ch == ")"
+                if depth == 0 and ch in "?=)":
+                    cut = j + 1
+            if cut and line[cut:].strip():  # no separator: a heading ("WHEEL NO.")
+                out.append(line[cut:].strip())
+        k += 1
+    return out
+
+
+def card_fields(text: str) -> list[tuple[int, object]]:
+    """The fields of an Appendix II file: (card, value), numbers as floats.
+
+    Card 1 is one field (the name); card 4 one field per digit (60I1); card 5 seven
+    (7I4: the date the listing prints after them is not a field); every other card its
+    blank-separated numbers.
+    """
+    fields: list[tuple[int, object]] = []
+    for c, line in enumerate(text.splitlines(), start=1):
+        if c == 1:
+            fields.append((c, line.strip()))
+        elif c == 4:
+            fields += [(c, int(d)) for d in line.strip()]
+        elif c == 5:
+            fields += [(c, int(line[i:i + 4])) for i in range(0, 28, 4)]
+        else:
+            fields += [(c, float(t)) for t in line.split()]
+    return fields
 
 
 def _leaves(v):
@@ -62,18 +186,94 @@ def run_cli(monkeypatch, capsys, argv, stdin_text):
 # -- the Appendix I transcript ------------------------------------------------------------
 
 
-def test_appendix_i_transcript_writes_the_report_file(tmp_path, monkeypatch, capsys):
-    out = tmp_path / "jeep.veh"
+def test_report_session_typed_as_printed_writes_the_report_file(tmp_path, monkeypatch,
+                                                               capsys):
+    # The answers are read off the report's printed session, menu answers included.
+    answers = session_answers(REPORT_SESSION)
+    assert answers[0] == "0" and answers[-1] == "-1" and len(answers) == 26
+    assert answers == TRANSCRIPT  # the shipped answer file is the report's session
+    out = tmp_path / "VEHIN.veh"
     rc, stdout, err = run_cli(monkeypatch, capsys, ["create", str(out)],
-                              "\n".join(TRANSCRIPT) + "\n")
+                              "\n".join(answers) + "\n")
     assert rc == 0, err
-    assert "VEHICLE FILE WRITTEN" in stdout
+    assert "VEHICLE FILE WRITTEN" in stdout and stdout.rstrip().endswith("STOP")
     # The piped answers are echoed after their prompts, so the log reads like Appendix I.
     assert "SPRUNG & UNSPRUNG WEIGHT (LBS) ? 2710,410" in stdout
+    got, want = card_fields(out.read_text()), card_fields(REPORT_LISTING)
+    assert len(want) == 72
+    assert got == want  # all 72 fields, card by card, to the printed digits
     assert_same_numbers(cards.read_vehicle(out), cards.read_vehicle(REPORT_FILE))
-    # Card 4 as the report's file has it: no tandems, spring 3/0 segments (0 = previous),
-    # damper 4/4, two-way, one tire spring and damper segment reused by wheel 2.
-    assert out.read_text().splitlines()[3] == "003044221010"
+
+
+def test_answer_file_without_the_menu_is_refused_with_the_fix(tmp_path, monkeypatch, capsys):
+    # An answer file made for ridejax create before the menu: its first line, the
+    # vehicle name, answers OPTIONS.  Refused at line 1 with the fix, nothing written.
+    out = tmp_path / "VEHIN.veh"
+    rc, _, err = run_cli(monkeypatch, capsys, ["create", str(out)],
+                         "\n".join(ANSWERS) + "\n")
+    assert rc == 2 and "Traceback" not in err
+    assert "standard input line 1" in err and "'M151A1 1/4 TON TRUCK'" in err
+    assert "OPTION ?" in err and "a line 0 before the name" in err
+    assert "nothing written" in err and not out.exists()
+
+
+def test_piped_refused_answer_stops_and_writes_nothing(tmp_path, monkeypatch, capsys):
+    # One bad answer (one weight for two) among piped answers: re-asking would read the
+    # next line, the unsprung-weight answer, as the weights; it stops instead.
+    out = tmp_path / "VEHIN.veh"
+    answers = [*TRANSCRIPT[:2], "2710", *TRANSCRIPT[2:]]
+    rc, _, err = run_cli(monkeypatch, capsys, ["create", str(out)], "\n".join(answers) + "\n")
+    assert rc == 2
+    assert "standard input line 3" in err and "'2710'" in err
+    assert "SPRUNG & UNSPRUNG WEIGHT (LBS) ?" in err and "expected 2 numbers" in err
+    assert "nothing written" in err and not out.exists()
+
+
+def test_piped_session_writes_nothing_when_a_later_phase_fails(tmp_path, monkeypatch, capsys):
+    # Data entry succeeded, then ZERO PITCH got a travel of 0 in: nothing is written,
+    # not even TAPE8 (a piped session's files are written at STOP).
+    out, lev = tmp_path / "VEHIN.veh", tmp_path / "VEHLEV.veh"
+    answers = [*TRANSCRIPT[:-1], "4", "5", "0", "-1"]
+    rc, _, err = run_cli(monkeypatch, capsys, ["create", str(out), str(lev)],
+                         "\n".join(answers) + "\n")
+    assert rc == 2 and "must be > 0 in" in err and "AT WHEEL 2" in err
+    assert not out.exists() and not lev.exists()
+
+
+def test_implausible_weight_is_refused_before_writing_naming_the_question(
+        tmp_path, monkeypatch, capsys):
+    # 1e9 lb: 2.5e8 lb on each tire of 675 lb/in = 8100 lb/ft, a static tire deflection
+    # of ~3e4 ft (the springs would pass their 10 in stops too).  The physical
+    # validation runs before the file is written; a load failure names the weights.
+    out = tmp_path / "VEHIN.veh"
+    answers = [*TRANSCRIPT]
+    answers[2] = "1e9,410"
+    rc, _, err = run_cli(monkeypatch, capsys, ["create", str(out)], "\n".join(answers) + "\n")
+    assert rc == 2 and "Traceback" not in err
+    assert "fails the physical check" in err and re.search(r"wheel \d (tire )?spring", err)
+    assert "'SPRUNG & UNSPRUNG WEIGHT (LBS) ?'" in err
+    assert "nothing written" in err and not out.exists()
+
+
+def test_terminal_correction_after_the_physical_check():
+    # At a terminal the dialogue is taken up again at the weights question, earlier
+    # answers kept and later ones offered (an empty answer keeps them).
+    from ridejax.commands.create import _validator
+
+    answers = list(ANSWERS)
+    answers[1] = "1e9,410"
+    later = len(ANSWERS) - 2
+    ask, log = scripted([*answers, "2710,410", *[""] * later])
+    said: list[str] = []
+    v = run_dialogue(ask, said.append, validate=_validator(False))
+    assert any("fail the physical check" in s and re.search(r"wheel \d (tire )?spring", s)
+               for s in said)
+    assert any("SPRUNG & UNSPRUNG WEIGHT (LBS) ?" in s for s in said)
+    # The name was replayed (shown, not asked), the weights asked again, the rest offered.
+    assert log[len(answers)] == "SPRUNG & UNSPRUNG WEIGHT (LBS) ? 2710,410"
+    assert log[len(answers) + 1] == "UNSPRUNG WEIGHT EVENLY DISTRIBUTED (YES=1) ? [1] "
+    ask2, _ = scripted(ANSWERS)
+    assert_same_numbers(v, run_dialogue(ask2, lambda s: None))
 
 
 def test_spec_file_gives_the_report_file(tmp_path, monkeypatch, capsys):
@@ -87,7 +287,7 @@ def test_spec_file_gives_the_report_file(tmp_path, monkeypatch, capsys):
 def test_dialogue_values_before_rounding():
     # The unrounded entry is the engineering data converted exactly (reading notes):
     # 44 in = 3.6667 ft, 143 lb/in = 1716 lb/ft, knot (10 in, 1430 lb), (-34.8 in/s, -480 lb).
-    ask, _ = scripted(TRANSCRIPT)
+    ask, _ = scripted(ANSWERS)
     v = run_dialogue(ask, lambda s: None)
     w1, w2 = v.wheels
     assert float(w1.x) == pytest.approx(44 / 12, rel=1e-15)
@@ -115,13 +315,13 @@ WRONG = {
     10: [("-5,-500", "must be more than the previous 0 in"),
          ("10,-1", "must not fall")],
     12: [("-2", "-1 to 9")],
-    20: [("675", "expected 2 numbers"), ("0,0.75", "must be > 0")],
+    19: [("675", "expected 2 numbers"), ("0,0.75", "must be > 0")],
 }
 
 
 def test_wrong_answers_are_reasked_with_a_reason():
     answers = []
-    for k, right in enumerate(TRANSCRIPT):
+    for k, right in enumerate(ANSWERS):
         answers += [bad for bad, _ in WRONG.get(k, [])]
         answers.append(right)
     ask, _ = scripted(answers)
@@ -132,21 +332,21 @@ def test_wrong_answers_are_reasked_with_a_reason():
     assert len(reasons) == len(expected)
     for got, why in zip(reasons, expected, strict=True):
         assert why in got and got.endswith("please answer again") and "\n" not in got
-    ask, _ = scripted(TRANSCRIPT)
+    ask, _ = scripted(ANSWERS)
     assert_same_numbers(v, run_dialogue(ask, lambda s: None))
 
 
 def test_help_answer_explains_and_asks_again():
-    ask, log = scripted(["?", *TRANSCRIPT])
+    ask, log = scripted(["?", *ANSWERS])
     said: list[str] = []
     run_dialogue(ask, said.append)
     assert said[0].startswith("Up to 60 characters")
     assert log[0].startswith("ENTER VEHICLE IDENTIFICATION") and log[1].startswith("ENTER")
 
 
-@pytest.mark.parametrize("cut", [0, 5, len(TRANSCRIPT) - 1])
+@pytest.mark.parametrize("cut", [0, 5, len(ANSWERS) - 1])
 def test_end_of_input_raises_dialogue_ended(cut):
-    ask, _ = scripted(TRANSCRIPT[:cut])
+    ask, _ = scripted(ANSWERS[:cut])
     with pytest.raises(DialogueEnded) as e:
         run_dialogue(ask, lambda s: None)
     assert e.value.question.endswith("?") or e.value.question.endswith(":")
@@ -162,9 +362,11 @@ def test_cli_end_of_input_exits_cleanly(tmp_path, monkeypatch, capsys):
 
 
 def test_cli_refuses_to_overwrite_before_asking(tmp_path, monkeypatch, capsys):
+    # Refused at DATA ENTRY, before its first question (TAPE8 may exist to be checked:
+    # 4, 8 and 9 read it).
     out = tmp_path / "old.veh"
     out.write_text("keep me\n")
-    rc, stdout, err = run_cli(monkeypatch, capsys, ["create", str(out)], "")
+    rc, stdout, err = run_cli(monkeypatch, capsys, ["create", str(out)], "0\n")
     assert rc == 2 and "--force" in err and "ENTER VEHICLE" not in stdout
     assert out.read_text() == "keep me\n"
 
@@ -175,6 +377,7 @@ def test_cli_refuses_to_overwrite_before_asking(tmp_path, monkeypatch, capsys):
 def test_tandem_sprocket_hitch_and_wheel_weights(tmp_path, monkeypatch, capsys):
     # A three-axle tractor: wheel 1 at +100 in, a tandem of wheels 2 and 3 at -60 / -110 in.
     answers = [
+        "0",                                     # OPTIONS: DATA ENTRY
         "TEST TRACTOR", "20000,4000", "0", "60000,90,20", "3,1,1",
         "100", "60", "110",                      # rear wheels typed as distances
         "1000", "500", "500",                    # wheel weights, one side (= 4000 / 2)
@@ -184,37 +387,48 @@ def test_tandem_sprocket_hitch_and_wheel_weights(tmp_path, monkeypatch, capsys):
         "0",                                     # tires differ per wheel
         "4000,1",
         "0",                                     # spring 2 = previous
-        "1", "20",                               # damper 2: one segment, 20 lb-s/in
-        "1",                                     # one-way
+        "2", "0", "0,0", "20",                   # damper 2: 20 lb-s/in in jounce only
         "4500,2",
         "0", "0",                                # wheel 3: previous spring and damper
         "4500,2",
-        "20", "1", "4,130,6000", "1", "-30,25000,60",
+        "20", "3", "4,130,6000", "-30,25000,60",  # 3: a bumper or sprocket and a hitch
+        "-1",                                    # OPTIONS: STOP
     ]
     out = tmp_path / "tractor.veh"
     rc, _, err = run_cli(monkeypatch, capsys, ["create", "--full-precision", str(out)],
                          "\n".join(answers) + "\n")
     assert rc == 0, err
+    text = out.read_text().splitlines()
+    # DMPTYP (card 4, after 3 tandem, 3 spring and 3 damper digits): none, then a curve
+    # with no rebound force: compression only (1), and wheel 3 reuses it.
+    assert text[3][9:12] == "011"
+    # --full-precision writes spaced fields (8.3333333 -5.), never run together.
+    assert text[2] == " 8.3333333        5. 9.1666667"
+    for line in text[6:]:
+        assert all(line[k] == " " for k in range(0, len(line), 10)), line
     v = cards.read_vehicle(out)
     x = np.asarray(v.wheel_x)
-    np.testing.assert_allclose(x, [100 / 12, -60 / 12, -110 / 12], rtol=1e-8)
+    # 8 significant digits in the spaced 9 columns.
+    np.testing.assert_allclose(x, [100 / 12, -60 / 12, -110 / 12], rtol=1e-7)
     np.testing.assert_allclose([float(w.weight) for w in v.wheels], [1000, 500, 500])
     (t,) = v.tandems
     assert t.front == 1
-    assert float(t.pivot_x) == pytest.approx(-85 / 12, rel=1e-8)
-    assert float(t.arm) == pytest.approx(25 / 12, rel=1e-8)
+    assert float(t.pivot_x) == pytest.approx(-85 / 12, rel=1e-7)
+    assert float(t.arm) == pytest.approx(25 / 12, rel=1e-7)
     assert float(t.inertia) == 800
     assert v.wheels[0].damper is None
     assert not v.wheels[1].damper.two_way and not v.wheels[2].damper.two_way
-    assert float(v.wheels[2].damper.curve.slope_lo) == pytest.approx(240.0)
+    # 20 lb-s/in = 240 lb-s/ft in jounce, nothing in rebound.
+    c = v.wheels[2].damper.curve
+    assert float(c(1.0)) == pytest.approx(240.0) and float(c(-1.0)) == 0.0
     assert float(v.wheels[0].tire_spring.slope_lo) == 48000.0
     assert float(v.wheels[2].tire_spring.slope_lo) == 54000.0
     s, h = v.sprocket, v.hitch
     assert (float(s.clearance), float(s.x), float(s.rate)) == pytest.approx(
-        (4 / 12, 130 / 12, 72000.0), rel=1e-8)
+        (4 / 12, 130 / 12, 72000.0), rel=1e-7)
     assert (float(h.x), float(h.rate), float(h.damping)) == pytest.approx(
-        (-30 / 12, 300000.0, 720.0), rel=1e-8)
-    assert float(v.driver_y) == pytest.approx(20 / 12, rel=1e-8)
+        (-30 / 12, 300000.0, 720.0), rel=1e-7)
+    assert float(v.driver_y) == pytest.approx(20 / 12, rel=1e-7)
 
 
 def test_classic_round_keeps_a_curve_the_digits_would_move():
