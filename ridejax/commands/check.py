@@ -19,6 +19,12 @@ def add_parser(sub):
     p.add_argument("--plot", metavar="PNG",
                    help="plot file (default: <vehicle name>_check.png in this folder)")
     p.add_argument("--no-plot", action="store_true", help="write no plot")
+    p.add_argument("--start", choices=("exact", "1978"), default="exact",
+                   help="where the run starts: the exact static equilibrium (default: flat "
+                   "lines for good data), or the 1978 start (each spring linearised on the "
+                   "segment of the average static load, as BVRIDE initialised: shows the "
+                   "settling the 1978 data check showed); the verdict says how far apart "
+                   "the two are")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     add_force(p, "the plot file")
     return p
@@ -32,7 +38,7 @@ def run(args) -> int:
     plot = None if args.no_plot else Path(args.plot or f"{Path(str(args.vehicle)).stem}_check.png")
     guard(args, {"--plot": plot}, [vehicle_file(args.vehicle)])
     vehicle = load_vehicle(args.vehicle)
-    res = data_check(vehicle)
+    res = data_check(vehicle, start=args.start)
     verdict = res.verdict()
     if plot is not None:
         plotting.plot_data_check(res.t, res.pitch_rad, res.z_ft, title=vehicle.name,
@@ -44,6 +50,11 @@ def run(args) -> int:
             "jounce_travel_in": [None if v != v else float(v) for v in res.travel_in],
             "static_residual_lb": res.static_residual_lb,
             "leveled_file": res.leveled, "plot": None if plot is None else str(plot),
+            "start": res.start,
+            "start_1978_offset": {
+                "pitch_rad": res.start_offset.pitch_rad,
+                "cg_height_in": res.start_offset.z_ft * 12,
+                "wheel_height_in": [float(v) * 12 for v in res.start_offset.wheel_ft]},
         }, indent=2))
     else:
         print(verdict)

@@ -42,12 +42,12 @@ def _parse_travel(text: str, n: int):
 
 
 def run(args) -> int:
-    from ..bcret import DialogueEnded, _Asker
+    from ..bcret import AnswerRefused, DialogueEnded, _Asker
     from ..cards import write_vehicle
     from ..leveling import level_vehicle, static_state
     from ..units import INCH
     from ._shared import load_vehicle
-    from .create import _input_echoing
+    from .create import _input_echoing, _interactive, ask_travel
 
     out = Path(args.out)
     guard(args, {"--out": out}, [vehicle_file(args.vehicle)], stdin=args.travel is None)
@@ -60,21 +60,26 @@ def run(args) -> int:
     if args.travel is not None:
         travel = _parse_travel(args.travel, n)
     else:
-        a = _Asker(_input_echoing, print)
-        travel = []
+        # Piped answers are not asked again (the next line is the next wheel's).
+        a = _Asker(_input_echoing, print, strict=not _interactive())
         try:
-            for i in range(n):
-                travel.append(a.number(
-                    f"STATIC TO JOUNCE STOP TRAVEL AT WHEEL {i + 1} (INCHES) ? ", "inches",
-                    lambda v: None if v > 0 else "the travel must be > 0 in"))
+            travel = ask_travel(a, n)
         except DialogueEnded as e:
             print()
             print(f"ridejax level: input ended at {e.question!r}; no file written",
                   file=sys.stderr)
             return 1
+        except AnswerRefused as e:
+            print()
+            print(f"ridejax level: standard input line {e.number}: the answer {e.answer!r} "
+                  f"to {e.question!r} is refused: {e.reason}; no file written",
+                  file=sys.stderr)
+            return 2
     leveled = level_vehicle(vehicle, [t * INCH for t in travel])
     after = static_state(leveled)
-    write_vehicle(leveled, out)
+    # Spaced: the shifted curves' computed numbers would fill the 10 columns and run
+    # together (3.666666673.33333333); a blank before each field keeps them readable.
+    write_vehicle(leveled, out, spaced=True)
     print(f"LEVELED VEHICLE WRITTEN: {out} (leveled flag 1 in card 2 column 60)")
     print(f"static pitch {after.pitch_rad:+.3e} rad; jounce travel "
           + ", ".join(f"wheel {i + 1} {v / INCH:.3f} in"
