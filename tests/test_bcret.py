@@ -538,3 +538,43 @@ def test_spec_one_segment_spring():
     assert s.n_segments == 1
     assert float(s(0.5)) == pytest.approx(250 + 1200 * 0.5)
     assert math.isclose(float(v.wheels[0].weight), 100.0)
+
+
+def test_menu_session_zero_pitch_and_data_check(tmp_path, monkeypatch, capsys):
+    # The report's session, then ZERO PITCH (5 in, 4 in) and DATA CHECK 9, then STOP.
+    import jax.numpy as jnp
+
+    from ridejax.dynamics import suspension_deflections
+    from ridejax.equilibrium import static_equilibrium
+
+    monkeypatch.chdir(tmp_path)
+    answers = [*TRANSCRIPT[:-1], "4", "5", "4", "9", "-1"]
+    rc, stdout, err = run_cli(monkeypatch, capsys, ["create"], "\n".join(answers) + "\n")
+    assert rc == 0, err
+    assert "(leveled file)" in stdout and "from the 1978 start" in stdout
+    lev = cards.read_vehicle(tmp_path / "VEHLEV.veh")
+    assert lev.leveled and (tmp_path / "VEHLEV.veh").read_text().splitlines()[1][59] == "1"
+    q, _ = static_equilibrium(lev)
+    d, _ = suspension_deflections(q, jnp.zeros_like(q), lev)
+    assert abs(float(q[1])) < 1e-9  # level
+    np.testing.assert_allclose([float(w.spring.x[-1]) - float(d[i])
+                                for i, w in enumerate(lev.wheels)],
+                               [5 / 12, 4 / 12], atol=1e-6)
+    assert (tmp_path / "VEHLEV_check.png").stat().st_size > 5000
+    assert_same_numbers(cards.read_vehicle(tmp_path / "VEHIN.veh"),
+                        cards.read_vehicle(REPORT_FILE))
+
+
+def test_menu_refuses_an_unknown_option_and_stops_on_eof(tmp_path, monkeypatch, capsys):
+    ask_said: list[str] = []
+    from ridejax.bcret import _Asker
+    from ridejax.commands.create import _option
+
+    answers = iter(["7", "-1"])
+    a = _Asker(lambda p: next(answers), ask_said.append)
+    assert a.ask("OPTION ? ", _option) == -1
+    assert ask_said == ["  ** answer -1 (stop), 0 (data entry), 4 (zero pitch), 8 (data "
+                        "check of TAPE8) or 9 (data check of TAPE9); please answer again"]
+    # Input that ends at the menu is a STOP: nothing was entered, nothing written.
+    rc, stdout, _ = run_cli(monkeypatch, capsys, ["create", str(tmp_path / "V.veh")], "")
+    assert rc == 0 and "taken as STOP" in stdout and not (tmp_path / "V.veh").exists()

@@ -222,12 +222,36 @@ def test_cli_level_then_check(tmp_path, monkeypatch, capsys):
 
 def test_cli_level_asks_for_travel(tmp_path, monkeypatch, capsys):
     out = tmp_path / "lev.veh"
-    monkeypatch.setattr("sys.stdin", io.StringIO("0\n5\nfive\n4\n"))
+    monkeypatch.setattr("sys.stdin", io.StringIO("5\n4\n"))
     assert cli.main(["level", "m151a1", "-o", str(out)]) == 0
-    text = capsys.readouterr().out
-    assert text.count("must be > 0") == 1 and text.count("is not a number") == 1
     q, d, _ = static(cards.read_vehicle(out))
     np.testing.assert_allclose(travel_in(cards.read_vehicle(out), d), TRAVEL_IN, atol=1e-6)
+    # Written with the spaced writer: every 10-column field starts with a blank (the
+    # shifted curves' numbers would otherwise run together).
+    for line in out.read_text().splitlines()[5:]:
+        assert all(line[k] == " " for k in range(0, len(line), 10)), line
+
+
+def test_cli_level_piped_wrong_travel_stops(tmp_path, monkeypatch, capsys):
+    # Piped: asking again would take wheel 2's answer for wheel 1; it stops instead.
+    out = tmp_path / "lev.veh"
+    monkeypatch.setattr("sys.stdin", io.StringIO("0\n5\n4\n"))
+    assert cli.main(["level", "m151a1", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "standard input line 1" in err and "WHEEL 1" in err and "must be > 0 in" in err
+    assert not out.exists()
+
+
+def test_travel_reasked_at_a_terminal():
+    from ridejax.bcret import _Asker
+    from ridejax.commands.create import ask_travel
+
+    answers = iter(["0", "5", "five", "4"])
+    said: list[str] = []
+    a = _Asker(lambda prompt: next(answers), said.append)
+    assert ask_travel(a, 2) == [5.0, 4.0]
+    assert sum("must be > 0" in s for s in said) == 1
+    assert sum("is not a number" in s for s in said) == 1
 
 
 def test_springs_that_cannot_carry_the_vehicle():
@@ -244,3 +268,92 @@ def test_springs_that_cannot_carry_the_vehicle():
                       z_ft=np.full(2, np.nan), travel_in=np.full(2, np.nan), settled=False,
                       leveled=False, static_residual_lb=float("nan"), weight_lb=3120.0)
     assert "NO STATIC EQUILIBRIUM" in res.verdict() and "settles" not in res.verdict()
+
+
+# -- the 1978 start -------------------------------------------------------------------
+
+# The jeep with a knee in its springs at 690 lb, between the average static load
+# (2710 / 4 = 677.5 lb) and the rear wheel's (709.8 lb): 143 lb/in below, 286 lb/in
+# above.  Everything in ft, lb, s.
+KNEE_LB = 690.0
+_DAMPER = CurveData(0.0, ((-2.9, -480.0), (0.0, 0.0), (1.2, 200.0)), 0.0)
+
+
+def knee_vehicle():
+    spring = CurveData(1716.0, ((0.0, 0.0), (KNEE_LB / 1716.0, KNEE_LB)), 3432.0)
+    wheels = [WheelData(x=44 * INCH, spring=spring, damper=_DAMPER, tire_rate=8100.0,
+                        tire_damping=9.0),
+              WheelData(x=-40 * INCH, spring=None, damper=None)]
+    return assemble(name="KNEE", sprung_weight=2710.0, unsprung_weight=410.0,
+                    pitch_inertia=719.0, driver_x=0.0, driver_y=0.0, wheels=wheels,
+                    rolling_radius=0.0)
+
+
+def hand_knee_states():
+    """(q_1978, q_exact) by hand: statics gives the spring loads (two wheels), then the
+    average-load line (F = 1716 d) or the real curve for each deflection."""
+    x1, x2 = 44 / 12, -40 / 12
+    f = np.array([1355 * (-x2) / (x1 - x2), 1355 * x1 / (x1 - x2)])  # 645.2, 709.8 lb
+    w = -(f + 102.5) / 8100.0  # wheel heights: the tires carry F + the wheel's weight
+    d78 = f / 1716.0
+    dex = np.where(f <= KNEE_LB, f / 1716.0, KNEE_LB / 1716.0 + (f - KNEE_LB) / 3432.0)
+    out = []
+    for d in (d78, dex):
+        h = w - d
+        th = np.arcsin((h[0] - h[1]) / (x1 - x2))
+        out.append(np.array([h[0] - x1 * np.sin(th), th, *w]))
+    return out
+
+
+def test_1978_start_is_the_average_load_linearisation_by_hand():
+    from ridejax.datacheck import start_1978
+
+    q78, qex = hand_knee_states()
+    v = knee_vehicle()
+    np.testing.assert_allclose(start_1978(v), q78, rtol=1e-9, atol=1e-12)
+    q, _, _ = static(v)
+    np.testing.assert_allclose(q, qex, rtol=1e-9, atol=1e-12)
+    assert abs(q78[1] - qex[1]) > 5e-4  # the two starts differ by ~0.05 deg
+
+
+def test_data_check_from_the_1978_start_settles_to_the_equilibrium():
+    q78, qex = hand_knee_states()
+    res = data_check(knee_vehicle(), start="1978")
+    assert res.start == "1978"
+    assert res.z_ft[0] == pytest.approx(q78[0], rel=1e-9)
+    assert res.pitch_rad[0] == pytest.approx(q78[1], rel=1e-9)
+    # Not flat: it moves from the 1978 start to the exact equilibrium, damped by the
+    # jeep's shock absorbers, within the 3.8 s.
+    assert abs(res.pitch_rad[-1] - qex[1]) < 1e-3 * abs(q78[1] - qex[1])
+    assert abs(res.z_ft[-1] - qex[0]) < 1e-3 * abs(q78[0] - qex[0])
+    text = res.verdict()
+    assert "from the 1978 start" in text
+    assert f"{np.degrees(q78[1] - qex[1]):+.4f} deg pitch" in text
+    assert f"{(q78[0] - qex[0]) / INCH:+.3f} in CG height" in text
+    # The ordinary check starts at the equilibrium (flat) and states the same offset.
+    flat = data_check(knee_vehicle())
+    assert np.ptp(flat.pitch_rad) < 1e-12 and flat.pitch_rad[0] == pytest.approx(qex[1])
+    assert f"{np.degrees(q78[1] - qex[1]):+.4f} deg pitch" in flat.verdict()
+
+
+def test_jeep_1978_start_coincides(jeep):
+    # Both static loads (645 and 710 lb) are on the 143 lb/in segment with the average.
+    res = data_check(jeep, start="1978")
+    assert "coincides with the exact static equilibrium" in res.verdict()
+    f, d, pitch = hand_jeep_static()
+    assert np.ptp(res.pitch_rad) < 1e-9 and res.final_pitch_rad == pytest.approx(pitch,
+                                                                                 rel=1e-9)
+
+
+def test_cli_check_start_1978(tmp_path, monkeypatch, capsys):
+    import json
+
+    veh = tmp_path / "knee.veh"
+    cards.write_vehicle(knee_vehicle(), veh)
+    assert cli.main(["check", str(veh), "--start", "1978", "--no-plot", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    q78, qex = hand_knee_states()
+    assert out["start"] == "1978"
+    assert out["start_1978_offset"]["pitch_rad"] == pytest.approx(q78[1] - qex[1], rel=1e-6)
+    assert out["start_1978_offset"]["cg_height_in"] == pytest.approx(
+        (q78[0] - qex[0]) * 12, rel=1e-6)
