@@ -26,6 +26,15 @@ Signals by name (case and spacing free; ``accel``, ``vel``, ``disp``, ``pos`` ab
 A trailing ``in inches`` (or ``(in)``) gives lengths in inches (in, in/s, in/s^2); the
 default is the record's ft.  Absorbed power is computed only for a vertical
 acceleration in ft/s^2, as the report warns.
+
+**About static or absolute.**  A displacement (any signal whose units are not a rate:
+ft, in, rad) is absolute, measured from the model's zero (springs and tires undeflected
+on ground at 0): the jeep's CG displacement sits near -5.9 in at rest, and its mean and
+RMS carry that offset.  Its statistics say so and give the static value: the signal
+evaluated at the static equilibrium the run starts from (the record's ``static_q``, at
+rest on the level ground under the wheels at t = 0).  A trailing ``about static`` (or
+``--about-static``) subtracts it: the motion about the static position.  Rates and
+accelerations are zero at static, so theirs are the same either way.
 """
 
 from __future__ import annotations
@@ -66,8 +75,8 @@ SIGNAL_HELP = (
     "VELOCITY|DISPLACEMENT]; DRIVER VERTICAL ...; POINT X,Y VERTICAL ... (X forward, "
     "Y up, inches from the CG); WHEEL N VERTICAL ACCELERATION|VELOCITY|POSITION; WHEEL N "
     "PROFILE; WHEEL N SPRING DEFLECTION; WHEEL N DAMPER VELOCITY; WHEEL N TIRE "
-    "DEFLECTION; ITEM K; OTHER.  Add 'IN INCHES' for lengths in inches.  LIST shows the "
-    "record items."
+    "DEFLECTION; ITEM K; OTHER.  Add 'IN INCHES' for lengths in inches, 'ABOUT STATIC' "
+    "for a displacement about its static value.  LIST shows the record items."
 )
 
 _REQUIRED = ("record", "t", "item_names", "item_units", "vehicle_name", "terrain_label",
@@ -197,6 +206,32 @@ class RunRecord:
     def speed_mph(self) -> float:
         return float(self.data["speed_mph"])
 
+    def static_record(self) -> RunRecord | None:
+        """The run at its static state: three equal rows, at rest (None: no ``static_q``).
+
+        Positions from ``static_q`` (the state the run starts from), rates and
+        accelerations 0, profile heights those under the wheels at t = 0 (the level
+        ground the vehicle starts on).
+        """
+        if "static_q" not in self.data:
+            return None
+        q = np.asarray(self.data["static_q"], float).ravel()
+        nw = self.n_wheels
+        if q.size < 2 + nw or not np.all(np.isfinite(q)):
+            return None
+        row = np.zeros(self.n_items)
+        row[2], row[5] = q[0], q[1]
+        for i in range(nw):
+            row[4 * (i + 1) + 4] = q[2 + i]  # item 4N+5: wheel N position
+            row[4 * (i + 1) + 5] = self.record[0, 4 * (i + 1) + 5]  # item 4N+6: profile
+        data = dict(self.data)
+        data["record"] = np.stack([row, row, row])  # np.gradient's second order needs 3
+        data["t"] = np.array([0.0, self.dt, 2.0 * self.dt])
+        nt = np.asarray(self.data["tandem_front"]).size
+        phi = q[2 + nw:2 + nw + nt] if q.size >= 2 + nw + nt else np.zeros(nt)
+        data["tandem_pitch_rad"] = np.stack([phi, phi, phi])
+        return RunRecord(self.path, data)
+
     def item_name(self, k: int) -> tuple[str, str]:
         return str(self.data["item_names"][k - 1]), str(self.data["item_units"][k - 1])
 
@@ -229,6 +264,10 @@ class Signal:
         definition: how it was built from the record items.
         vertical_acceleration: a vertical acceleration (absorbed power applies when
             ``units`` is ft/s^2).
+        static_value: the signal at the static equilibrium the run starts from, in
+            ``units`` (None: the record has no ``static_q``); for a signal ``about
+            static``, the value subtracted.
+        about_static: the static value has been subtracted.
     """
 
     values: np.ndarray
@@ -236,6 +275,13 @@ class Signal:
     units: str
     definition: str
     vertical_acceleration: bool = False
+    static_value: float | None = None
+    about_static: bool = False
+
+    @property
+    def displacement(self) -> bool:
+        """A displacement (units not a rate): its statistics depend on the reference."""
+        return "/s" not in _unit_text(self.units)
 
     @property
     def heading(self) -> str:
@@ -252,15 +298,18 @@ _IN_UNITS = {0: "in/s^2", 1: "in/s", 2: "in"}
 _ANG_UNITS = {0: "rad/s^2", 1: "rad/s", 2: "rad"}
 
 
-def _normalise(name: str) -> tuple[str, bool]:
+def _normalise(name: str) -> tuple[str, bool, bool]:
     t = " ".join(name.strip().lower().replace("_", " ").split())
-    inches = False
-    for tail in (" in inches", " (in)", " in in", " inches"):
-        if t.endswith(tail):
-            t, inches = t[: -len(tail)].strip(), True
-            break
+    inches = about = False
+    for _ in range(2):  # "... in inches about static" or "... about static in inches"
+        if t.endswith(" about static"):
+            t, about = t[: -len(" about static")].strip(), True
+        for tail in (" in inches", " (in)", " in in", " inches"):
+            if t.endswith(tail):
+                t, inches = t[: -len(tail)].strip(), True
+                break
     words = [_ABBREV.get(w.rstrip("."), w) for w in t.split(" ")]
-    return " ".join(words), inches
+    return " ".join(words), inches, about
 
 
 def _unit_text(u: str) -> str:
@@ -309,18 +358,43 @@ def _point(rec: RunRecord, x_ft: float, y_ft: float, m: int) -> np.ndarray:
     return zdd + x_ft * (c * thdd - s * thd**2) - y_ft * (s * thdd + c * thd**2)
 
 
-def signal(rec: RunRecord, name: str, *, inches: bool = False) -> Signal:
+def signal(rec: RunRecord, name: str, *, inches: bool = False,
+           about_static: bool = False) -> Signal:
     """The signal called ``name`` (see the module docstring).
 
     Args:
         rec: the run.
         name: e.g. ``"wheel 1 spring deflection"``, ``"point 44,0 vertical accel"``.
         inches: lengths in inches (also set by a trailing ``in inches``).
+        about_static: subtract the static value (also set by a trailing ``about
+            static``).
 
     Raises:
-        InputError: an unknown name, or a wheel or item the record does not have.
+        InputError: an unknown name, a wheel or item the record does not have, or
+            ``about static`` for a record without its static state.
     """
-    t, inch_tail = _normalise(name)
+    _, inch_tail, about_tail = _normalise(name)
+    static_rec = rec.static_record()
+    sig = _signal(rec, name, inches=inches or inch_tail)
+    value = None if static_rec is None else float(
+        _signal(static_rec, name, inches=inches or inch_tail).values[0])
+    return _with_static(sig, value, about_static or about_tail)
+
+
+def _with_static(sig: Signal, value: float | None, about: bool) -> Signal:
+    sig = dataclasses.replace(sig, static_value=value)
+    if not about:
+        return sig
+    if value is None:
+        raise InputError("a record with its static state (key static_q) for 'about static'",
+                         field="signal", value=sig.label)
+    return dataclasses.replace(
+        sig, values=sig.values - value, label=f"{sig.label} ABOUT STATIC",
+        definition=f"{sig.definition} - ({value:.6g}, its static value)", about_static=True)
+
+
+def _signal(rec: RunRecord, name: str, *, inches: bool = False) -> Signal:
+    t, inch_tail, _ = _normalise(name)
     inches = inches or inch_tail
     scale = 12.0 if inches else 1.0
     lu = _IN_UNITS if inches else _LEN_UNITS
@@ -440,7 +514,7 @@ finite for any record length."""
 
 
 def other_signal(rec: RunRecord, terms: Sequence[tuple[int, float]], label: str,
-                 units: str) -> Signal:
+                 units: str, *, about_static: bool = False) -> Signal:
     """OTHER: ``sum(scale * item)`` over up to three ``(item, scale)`` terms.
 
     The user answers for the units (the record is in ft, rad, s: a factor of 12 gives
@@ -470,8 +544,13 @@ def other_signal(rec: RunRecord, terms: Sequence[tuple[int, float]], label: str,
                          "absorbed power must stay finite)", field="OTHER", value=how)
     accel = all("acceleration" in rec.item_name(k)[0].lower() for k, _ in terms)
     vertical = accel and any("vertical" in rec.item_name(k)[0].lower() for k, _ in terms)
-    return Signal(values, label.strip().upper(), units.strip() or "-", how,
-                  vertical and _unit_text(units) == "ft/s^2")
+    static_rec = rec.static_record()
+    static = None
+    if static_rec is not None:
+        static = float(math.fsum(s * static_rec.item(k)[0] for k, s in terms))
+    sig = Signal(values, label.strip().upper(), units.strip() or "-", how,
+                 vertical and _unit_text(units) == "ft/s^2")
+    return _with_static(sig, static, about_static)
 
 
 # -- processing -------------------------------------------------------------------------
@@ -580,9 +659,23 @@ class PrintReport:
         return atomic_write_text(self.path, self._before + "\n".join(self.lines) + "\n")
 
 
+def reference_line(sig: Signal) -> str | None:
+    """Whether a displacement's statistics are about static or absolute (None: a rate)."""
+    if not sig.displacement:
+        return None
+    if sig.about_static:
+        return (f"  ABOUT STATIC: the static value {sig.static_value:.6g} {sig.units} (at rest "
+                "at the start of the run) is subtracted")
+    known = ("" if sig.static_value is None else
+             f"; the static value is {sig.static_value:.6g} {sig.units}")
+    return (f"  ABSOLUTE: from the model's zero (springs and tires undeflected){known}; "
+            f"ask '{sig.label} ABOUT STATIC' for the motion about it")
+
+
 def stats_lines(sig: Signal) -> list[str]:
     st = statistics(sig)
-    return [f"STATISTICS OF {sig.heading}",
+    ref = reference_line(sig)
+    return [f"STATISTICS OF {sig.heading}", *([ref] if ref else []),
             f"  NUMBER OF SAMPLES {st['n']}",
             f"  MINIMUM {st['min']:.6g}", f"  MAXIMUM {st['max']:.6g}",
             f"  MEAN    {st['mean']:.6g}", f"  RMS     {st['rms']:.6g}"]
@@ -599,9 +692,11 @@ def psd_lines(sig: Signal, dt: float, fmax: float) -> list[str]:
              f"{1.0 / dt:.0f} Hz",
              f"  FREQUENCY RESOLUTION DF = 1/(N DT) = {df:.6g} HZ; listed 0 to {fmax:g} HZ "
              f"({int(keep.sum())} lines)",
-             f"  AREA (ALL FREQUENCIES) = {area:.6g} ({sig.units})^2 = the variance; "
-             f"RMS about the mean {math.sqrt(area):.6g} {sig.units}",
-             f"  RMS {statistics(sig)['rms']:.6g} {sig.units}",
+             f"  AREA (ALL FREQUENCIES) = {area:.6g} ({sig.units})^2 = the variance "
+             f"(standard deviation {math.sqrt(area):.6g} {sig.units})",
+             f"  RMS {statistics(sig)['rms']:.6g} {sig.units} (about zero"
+             + (", which includes the mean" if sig.displacement and not sig.about_static
+                else "") + ")",
              "  AMPLITUDE: of the sine with the power of that line, sqrt(2 S df)",
              f"  {'FREQ (HZ)':>12}{'PSD (' + sig.units + ')^2/HZ':>24}"
              f"{'AMPLITUDE (' + sig.units + ')':>22}"]
@@ -634,6 +729,29 @@ MENU = ("OPTIONS: STOP=-1; NEW SIGNAL=0; STATISTICS=1; PSD=2; TIME PLOT=3; HISTO
         "ABSORBED POWER=5; CSV=6")
 
 
+def _menu_option(text: str) -> int:
+    t = text.strip()
+    try:
+        v = float(t)
+    except ValueError:
+        v = None
+    if v is None or v != int(v) or not -1 <= v <= 6:
+        said = f"{t!r} is not a number" if v is None else f"{t} is not one of the options"
+        raise _Reject(f"{said}: answer -1 (stop), 0 (new signal), 1 (statistics), 2 (PSD), "
+                      "3 (time plot), 4 (histogram), 5 (absorbed power) or 6 (CSV)")
+    return int(v)
+
+
+def psd_summary(sig: Signal, dt: float, fmax: float) -> list[str]:
+    """The PSD block without its table (what PRINT gets for a PSD plot)."""
+    return psd_lines(sig, dt, fmax)[:6]
+
+
+def hist_summary(sig: Signal, bins: int) -> list[str]:
+    """The histogram heading without its table (what PRINT gets for a histogram plot)."""
+    return hist_lines(sig, bins)[:1]
+
+
 def _slug(label: str) -> str:
     return re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")[:60] or "signal"
 
@@ -659,9 +777,12 @@ def _ask_signal(a: _Asker, rec: RunRecord) -> Signal | None:
         if t == "other":
             return _ask_other(a, rec)
         try:
-            return signal(rec, text)
+            sig = signal(rec, text)
         except InputError as e:
-            a.out(f"  ** {e.expected}; please answer again")
+            a.refuse("SIGNAL ? ", text, e.expected)
+            continue
+        a.accepted("SIGNAL ? ", text)
+        return sig
 
 
 def _ask_other(a: _Asker, rec: RunRecord) -> Signal:
@@ -701,7 +822,8 @@ def _ask_file(a: _Asker, what: str, default: str, check=None) -> str:
 
 def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str],
              output_fn: Callable[[str], None], *, fmax: float = 25.0,
-             check_output: Callable[[str], None] | None = None) -> None:
+             check_output: Callable[[str], None] | None = None,
+             strict: bool = False) -> None:
     """The interactive BANALYZE session: signal, then options, until STOP.
 
     Args:
@@ -711,13 +833,16 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
         fmax: highest frequency of PSD tables and plots, Hz.
         check_output: called with every plot or CSV file name answered; an
             :class:`InputError` it raises (the file is an input, or exists) asks again.
+        strict: the first refused answer raises
+            :class:`~ridejax.bcret.AnswerRefused` (piped answers: asking again would
+            read the next line, meant for the next question).
 
     Raises:
         DialogueEnded: the input ended (the PRINT file is complete up to then).
     """
     from . import plotting
 
-    a = _Asker(input_fn, output_fn)
+    a = _Asker(input_fn, output_fn, strict=strict)
     for line in rec.identification():
         output_fn(line)
     output_fn(SIGNAL_HELP)
@@ -725,10 +850,20 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
     while sig is not None:
         report.section(sig)
         output_fn(f"SIGNAL: {sig.heading} = {sig.definition}")
+        listed: set[tuple] = set()  # tables already in PRINT for this signal
+
+        def table_once(key: tuple, lines: list[str], listed: set[tuple] = listed) -> None:
+            # Asked twice (a table, then a plot, or the table again), a table goes into
+            # PRINT once; the second time PRINT says where it is.
+            if key in listed:
+                report.add([f"{lines[0]}: the table is listed above"])
+            else:
+                listed.add(key)
+                report.add(lines)
+
         while True:
             output_fn(MENU)
-            opt = a.number("OPTION ? ", "option", lambda v: None if -1 <= v <= 6 else MENU,
-                           MENU, ints=True)
+            opt = a.ask("OPTION ? ", _menu_option, MENU)
             if opt == -1:
                 output_fn(f"PRINT FILE: {report.path}")
                 return
@@ -743,14 +878,16 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
             elif opt == 2:
                 table = a.ask("TABLE=1 OR PLOT=2 ? ", _table_or_plot)
                 f, s, df = psd_table(sig, rec.dt)
-                report.add(psd_lines(sig, rec.dt, fmax))
                 if table == 1:
+                    # TR 12413: the tabular PSD goes to PRINT only, not to the terminal.
+                    table_once(("psd", fmax), psd_lines(sig, rec.dt, fmax))
                     output_fn(f"  PSD table written to {report.path} (df = {df:.4g} Hz, "
                               f"0 to {fmax:g} Hz)")
                 else:
                     path = _ask_file(a, "PLOT FILE", f"psd_{slug}.png", check_output)
                     plotting.plot_signal_psd(f, s, df=df, label=sig.label, units=sig.units,
                                              title=rec.title(), path=path, fmax=fmax)
+                    report.add([*psd_summary(sig, rec.dt, fmax), f"  PSD PLOT: {path}"])
                     output_fn(f"  PSD plot written to {path} (df = {df:.4g} Hz)")
             elif opt == 3:
                 path = _ask_file(a, "PLOT FILE", f"time_{slug}.png", check_output)
@@ -761,8 +898,8 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                 table = a.ask("TABLE=1 OR PLOT=2 ? ", _table_or_plot)
                 bins = a.ask("NUMBER OF BINS [20] ? ", _bins)
                 lines = hist_lines(sig, bins)
-                report.add(lines)
                 if table == 1:
+                    table_once(("hist", bins), lines)
                     for ln in lines:
                         output_fn(ln)
                 else:
@@ -771,6 +908,7 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
                     plotting.plot_signal_histogram(edges, counts, label=sig.label,
                                                    units=sig.units, title=rec.title(),
                                                    path=path)
+                    report.add([*hist_summary(sig, bins), f"  HISTOGRAM PLOT: {path}"])
                     output_fn(f"  histogram plot written to {path}")
             elif opt == 5:
                 try:

@@ -25,10 +25,12 @@ from ridejax.analyze import (
     absorbed_power,
     other_signal,
     parse_other,
+    psd_lines,
     psd_table,
     run_menu,
     signal,
     statistics,
+    stats_lines,
 )
 from ridejax.bcret import DialogueEnded
 from ridejax.errors import InputError
@@ -405,3 +407,103 @@ def test_cli_menu_end_of_input(real, tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert rc == 1 and "input ended" in err and "Traceback" not in err
     assert "STATISTICS OF WHEEL 1 VERTICAL POSITION" in (tmp_path / "P.txt").read_text()
+
+
+# -- issue 17: PRINT once, one RMS, option errors, about static ---------------------------
+
+
+def test_table_then_plot_puts_each_table_into_print_once(rec, tmp_path):
+    answers = ["cg vertical displacement",
+               "4", "1", "", "4", "2", "", str(tmp_path / "h.png"),   # histogram table, plot
+               "2", "1", "2", "2", str(tmp_path / "p.png"), "2", "1",  # PSD table, plot, table
+               "-1"]
+    report = PrintReport(rec, tmp_path / "PRINT.txt")
+    run_menu(rec, report, scripted(answers), lambda s: None)
+    text = (tmp_path / "PRINT.txt").read_text()
+    # One histogram table (its column heading) and one PSD table, however often asked.
+    assert text.count("FROM            TO    COUNT  PERCENT") == 1
+    assert text.count("FREQ (HZ)") == 1
+    assert "the table is listed above" in text
+    assert f"PSD PLOT: {tmp_path / 'p.png'}" in text
+    assert f"HISTOGRAM PLOT: {tmp_path / 'h.png'}" in text
+
+
+def test_cli_plot_only_writes_no_table(real, tmp_path, capsys):
+    pr = tmp_path / "PRINT.txt"
+    assert cli.main(["analyze", real.path, "--signal", "cg vertical acceleration",
+                     "--psd-plot", str(tmp_path / "p.png"), "--hist-plot",
+                     str(tmp_path / "h.png"), "--print", str(pr)]) == 0
+    text = pr.read_text()
+    assert "FREQ (HZ)" not in text and "COUNT  PERCENT" not in text
+    assert "FREQUENCY RESOLUTION DF" in text and "HISTOGRAM OF" in text
+
+
+def test_psd_block_has_one_rms_equal_to_numpy(real):
+    sig = signal(real, "cg vertical acceleration")
+    x = col(real, 1)
+    head = psd_lines(sig, real.dt, 25.0)[:7]
+    rms_lines = [ln for ln in head if "RMS" in ln]
+    assert len(rms_lines) == 1
+    assert f"RMS {np.sqrt(np.mean(x * x)):.6g} ft/s^2" in rms_lines[0]
+    assert f"standard deviation {np.std(x):.6g} ft/s^2" in " ".join(head)
+
+
+def test_option_9_says_why():
+    from ridejax.analyze import MENU, _menu_option
+    from ridejax.bcret import _Reject
+
+    with pytest.raises(_Reject) as e:
+        _menu_option("9")
+    assert str(e.value).startswith("9 is not one of the options: answer -1 (stop)")
+    assert "6 (CSV)" in str(e.value) and str(e.value) != MENU
+
+
+def _hand_jeep_static_z_in():
+    """The jeep's CG height at rest, inches, by hand (two wheels: statically determinate).
+
+    Spring loads from statics (WS/2 = 1355 lb, wheels at 3.667 / -3.333 ft), deflections
+    on the 1716 lb/ft segment, tires 8100 lb/ft under the spring load plus 102.5 lb.
+    """
+    x1, x2 = 3.667, -3.333
+    f = np.array([1355 * (-x2) / (x1 - x2), 1355 * x1 / (x1 - x2)])
+    w = -(f + 102.5) / 8100.0
+    h = w - f / 1716.0
+    th = np.arcsin((h[0] - h[1]) / (x1 - x2))
+    return 12 * (h[0] - x1 * np.sin(th))
+
+
+def test_displacement_statistics_absolute_and_about_static(real):
+    z0 = _hand_jeep_static_z_in()
+    assert -6.0 < z0 < -5.8  # the report's jeep sits ~5.9 in below the model's zero
+    ab = signal(real, "cg vertical displacement in inches")
+    assert ab.static_value == pytest.approx(z0, abs=1e-6)
+    lines = stats_lines(ab)
+    assert lines[1].startswith("  ABSOLUTE") and f"{ab.static_value:.6g} in" in lines[1]
+    x = 12 * col(real, 3)
+    assert f"  RMS     {np.sqrt(np.mean(x * x)):.6g}" in lines
+    st = signal(real, "cg vertical displacement about static in inches")
+    assert st.label == "CG VERTICAL DISPLACEMENT ABOUT STATIC" and st.about_static
+    np.testing.assert_allclose(st.values, x - z0, atol=1e-6)
+    lines = stats_lines(st)
+    assert lines[1].startswith("  ABOUT STATIC")
+    xs = x - st.static_value
+    assert f"  RMS     {np.sqrt(np.mean(xs * xs)):.6g}" in lines
+    assert f"  MEAN    {np.mean(xs):.6g}" in lines
+    # A rate's statistics need no reference.
+    assert not any("ABSOLUTE" in ln or "STATIC" in ln
+                   for ln in stats_lines(signal(real, "cg vertical velocity")))
+
+
+def test_cli_about_static(real, tmp_path, capsys):
+    assert cli.main(["analyze", real.path, "--signal", "wheel 1 spring deflection",
+                     "--inches", "--about-static", "--stats",
+                     "--print", str(tmp_path / "P.txt")]) == 0
+    out = capsys.readouterr().out
+    assert "WHEEL 1 SPRING DEFLECTION (JOUNCE +) ABOUT STATIC" in out and "ABOUT STATIC:" in out
+
+
+def test_cli_menu_piped_refused_answer_stops(real, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("sys.stdin", io.StringIO("cg vertical acceleration\n9\n1\n-1\n"))
+    rc = cli.main(["analyze", real.path, "--print", str(tmp_path / "P.txt")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "standard input line 2" in err and "9 is not one of the options" in err

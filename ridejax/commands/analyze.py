@@ -13,7 +13,8 @@ def add_parser(sub):
     p = sub.add_parser(
         "analyze", help=HELP,
         description=HELP + ".  Without --signal, --other or --list it runs the interactive "
-        "menu.  Every table asked for goes to the PRINT file.")
+        "menu (piped answers stop at the first refused one).  Every table asked for goes "
+        "to the PRINT file, once per signal; a plot puts only its heading there.")
     p.add_argument("record", help="record file written by `ridejax ride --out RUN.npz`")
     p.add_argument("--signal", help='signal name, e.g. "wheel 1 spring deflection", "cg '
                    'vertical acceleration", "point 44,0 vertical displacement", "item 9"')
@@ -23,8 +24,12 @@ def add_parser(sub):
     p.add_argument("--label", help="label of the OTHER signal")
     p.add_argument("--units", help="units of the OTHER signal (you answer for them)")
     p.add_argument("--inches", action="store_true", help="lengths in inches (default ft)")
+    p.add_argument("--about-static", action="store_true",
+                   help="a displacement about its static value (default: absolute, from the "
+                   "model's zero; the statistics say which and give the static value)")
     p.add_argument("--stats", action="store_true", help="n, min, max, mean, RMS")
-    p.add_argument("--psd", action="store_true", help="PSD table (into the PRINT file)")
+    p.add_argument("--psd", action="store_true",
+                   help="PSD table (into the PRINT file only, as in 1978)")
     p.add_argument("--psd-plot", metavar="PNG", help="PSD plot")
     p.add_argument("--fmax", type=float, default=25.0,
                    help="highest frequency of PSD tables and plots, Hz (default 25)")
@@ -50,21 +55,23 @@ def run(args) -> int:
         RunRecord,
         absorbed_power,
         hist_lines,
+        hist_summary,
         histogram,
         other_signal,
         parse_other,
         power_lines,
         psd_lines,
+        psd_summary,
         psd_table,
         run_menu,
         signal,
         stats_lines,
         write_csv,
     )
-    from ..bcret import DialogueEnded
+    from ..bcret import AnswerRefused, DialogueEnded
     from ..errors import InputError
     from ._shared import number
-    from .create import _input_echoing
+    from .create import _input_echoing, _interactive
 
     number(args.fmax, "--fmax", "a highest frequency (Hz)")
     number(args.bins, "--bins", "a number of histogram bins", low=1, low_ok=True,
@@ -89,7 +96,15 @@ def run(args) -> int:
         try:
             run_menu(rec, report, _input_echoing, print, fmax=args.fmax,
                      check_output=lambda f: guard(args, {"file": f},
-                                                  [args.record, args.print_file]))
+                                                  [args.record, args.print_file]),
+                     strict=not _interactive())
+        except AnswerRefused as e:
+            print()
+            print(f"ridejax analyze: standard input line {e.number}: the answer {e.answer!r} "
+                  f"to {e.question!r} is refused: {e.reason} (piped answers are not asked "
+                  f"again); PRINT file {report.path} holds the session so far",
+                  file=sys.stderr)
+            return 2
         except DialogueEnded as e:
             print()
             print(f"ridejax analyze: input ended at {e.question!r}; PRINT file {report.path} "
@@ -101,9 +116,10 @@ def run(args) -> int:
     if args.other is not None:
         if not args.label or not args.units:
             raise InputError("--label and --units with --other", field="--other")
-        sig = other_signal(rec, parse_other(args.other), args.label, args.units)
+        sig = other_signal(rec, parse_other(args.other), args.label, args.units,
+                           about_static=args.about_static)
     else:
-        sig = signal(rec, args.signal, inches=args.inches)
+        sig = signal(rec, args.signal, inches=args.inches, about_static=args.about_static)
     if args.absorbed_power:
         absorbed_power(sig, rec.dt)  # refuse before anything is written
     if not (args.fmax > 0):
@@ -119,21 +135,26 @@ def run(args) -> int:
         lines = stats_lines(sig)
         print("\n".join(lines))
         report.add(lines)
-    if args.psd or args.psd_plot:
+    if args.psd:
         lines = psd_lines(sig, rec.dt, args.fmax)
         report.add(lines)
-        print("\n".join(lines[:5]))
+        print("\n".join(lines[:6]))
         print(f"  (PSD table in {report.path})")
+    elif args.psd_plot:  # a plot only: PRINT gets the PSD's heading, not its table
+        lines = psd_summary(sig, rec.dt, args.fmax)
+        report.add([*lines, f"  PSD PLOT: {args.psd_plot}"])
+        print("\n".join(lines))
     if args.psd_plot:
         f, s, df = psd_table(sig, rec.dt)
         plotting.plot_signal_psd(f, s, df=df, label=sig.label, units=sig.units,
                                  title=rec.title(), path=args.psd_plot, fmax=args.fmax)
         print(f"PSD plot: {args.psd_plot}")
-    if args.hist or args.hist_plot:
+    if args.hist:
         lines = hist_lines(sig, args.bins)
         report.add(lines)
-        if args.hist:
-            print("\n".join(lines))
+        print("\n".join(lines))
+    elif args.hist_plot:
+        report.add([*hist_summary(sig, args.bins), f"  HISTOGRAM PLOT: {args.hist_plot}"])
     if args.hist_plot:
         edges, counts = histogram(sig, args.bins)
         plotting.plot_signal_histogram(edges, counts, label=sig.label, units=sig.units,
