@@ -23,7 +23,7 @@ pexpect = pytest.importorskip("pexpect")
 pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
 
 from test_analyze import make_record  # noqa: E402  (tests/ is on sys.path under pytest)
-from test_bcret import REPORT_FILE, TRANSCRIPT, assert_same_numbers  # noqa: E402
+from test_bcret import ANSWERS, REPORT_FILE, assert_same_numbers  # noqa: E402
 
 TIMEOUT_S = 180  # the first prompt waits for the JAX import on a loaded 2-core machine
 
@@ -45,19 +45,28 @@ def finish(child):
 def test_create_on_a_terminal(tmp_path):
     out = tmp_path / "jeep.veh"
     child, log = spawn(["create", str(out)], tmp_path)
+    # The OPTIONS menu first; a wrong option is asked again with the choices.
+    child.expect_exact("OPTION ? ")
+    child.sendline("5")
+    child.expect_exact("** answer -1 (stop), 0 (data entry)")
+    child.expect_exact("OPTION ? ")
+    child.sendline("0")
     child.expect_exact("ENTER VEHICLE IDENTIFICATION: ")
-    child.sendline(TRANSCRIPT[0])
+    child.sendline(ANSWERS[0])
     # A typo at the weights: reason, then the same prompt again.
     child.expect_exact("SPRUNG & UNSPRUNG WEIGHT (LBS) ? ")
     child.sendline("2710 410 5")
     child.expect_exact("** expected 2 numbers (sprung, unsprung weight in lb), got 3; "
                        "please answer again")
     child.expect_exact("SPRUNG & UNSPRUNG WEIGHT (LBS) ? ")
-    child.sendline(TRANSCRIPT[1])
-    for answer in TRANSCRIPT[2:]:
+    child.sendline(ANSWERS[1])
+    for answer in ANSWERS[2:]:
         child.expect(r"\? $|\?\s*$")
         child.sendline(answer)
+    # At a terminal the file is written when data entry ends.
     child.expect_exact("VEHICLE FILE WRITTEN")
+    child.expect_exact("OPTION ? ")
+    child.sendline("-1")
     assert finish(child) == 0
     screen = log.getvalue().replace("\r", "")
     # Echoed once, by the terminal, right after its prompt.
@@ -70,8 +79,10 @@ def test_create_on_a_terminal(tmp_path):
 def test_create_ctrl_d_on_a_terminal(tmp_path):
     out = tmp_path / "jeep.veh"
     child, log = spawn(["create", str(out)], tmp_path)
+    child.expect_exact("OPTION ? ")
+    child.sendline("0")
     child.expect_exact("ENTER VEHICLE IDENTIFICATION: ")
-    child.sendline(TRANSCRIPT[0])
+    child.sendline(ANSWERS[0])
     child.expect_exact("SPRUNG & UNSPRUNG WEIGHT (LBS) ? ")
     child.sendeof()
     child.expect_exact("no file written")
@@ -89,7 +100,7 @@ def test_analyze_menu_on_a_terminal(tmp_path):
     child.sendline("cg vertical acceleration")
     child.expect_exact("OPTION ? ")
     child.sendline("9")
-    child.expect_exact("** OPTIONS: STOP=-1;")
+    child.expect_exact("** 9 is not one of the options: answer -1 (stop)")
     child.expect_exact("OPTION ? ")
     child.sendline("1")
     child.expect(r"RMS +\S+")
