@@ -313,10 +313,16 @@ def data_check(vehicle: Vehicle, *, dt: float | None = None,
     dt = _validate.choose_time_step(vehicle, dt, check=check)
     n_steps = int(round(DURATION_S / dt)) + 1
     q_exact = np.asarray(check.static_q, float)
-    q78 = start_1978(vehicle)
     n = vehicle.n_wheels
-    offset = StartOffset(pitch_rad=float(q78[1] - q_exact[1]), z_ft=float(q78[0] - q_exact[0]),
-                         wheel_ft=q78[2:2 + n] - q_exact[2:2 + n])
+    try:
+        q78 = start_1978(vehicle)
+    except InputError:
+        if start == "1978":
+            raise
+        q78 = None  # no 1978 start (a flat segment at the average load): not needed here
+    offset = None if q78 is None else StartOffset(
+        pitch_rad=float(q78[1] - q_exact[1]), z_ft=float(q78[0] - q_exact[0]),
+        wheel_ft=q78[2:2 + n] - q_exact[2:2 + n])
     if start == "exact":
         ground = level(131.0, 132, label="FLAT LEVEL ROAD", name="LEVELRD")
         road = make_road(vehicle, ground)

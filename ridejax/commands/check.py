@@ -51,7 +51,7 @@ def run(args) -> int:
             "static_residual_lb": res.static_residual_lb,
             "leveled_file": res.leveled, "plot": None if plot is None else str(plot),
             "start": res.start,
-            "start_1978_offset": {
+            "start_1978_offset": None if res.start_offset is None else {
                 "pitch_rad": res.start_offset.pitch_rad,
                 "cg_height_in": res.start_offset.z_ft * 12,
                 "wheel_height_in": [float(v) * 12 for v in res.start_offset.wheel_ft]},

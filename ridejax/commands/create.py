@@ -307,7 +307,13 @@ def _data_check(args, session: _Session, path: Path, tape: int) -> None:
 
 
 def run(args) -> int:
-    from .._io import _same_file, atomic_write_text, check_outputs
+    from .._io import (
+        _same_file,
+        _stdin_file,
+        atomic_write_text,
+        check_outputs,
+        refuse_overwrite,
+    )
     from ..bcret import read_spec
     from ..cards import parse_vehicle
     from ..errors import InputError
@@ -335,4 +341,8 @@ def run(args) -> int:
                          field="TAPE9")
     check_outputs({k: p for k, p in (("TAPE8", out), ("TAPE9", leveled)) if not p.exists()},
                   force=True, stdin=True)
+    answers = _stdin_file()
+    for field, path in (("TAPE8", out), ("TAPE9", leveled)):
+        # An existing tape may be read (4, 8, 9), but never be the answer file itself.
+        refuse_overwrite(path, answers, field=field)
     return _menu_session(args, out, leveled)
