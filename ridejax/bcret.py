@@ -66,6 +66,7 @@ from .vehicle import CardOptions, Damper, Hitch, Sprocket, Tandem, Vehicle, Whee
 
 __all__ = [
     "AnswerRefused",
+    "DataRefused",
     "DialogueEnded",
     "CurveData",
     "WheelData",
