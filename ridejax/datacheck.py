@@ -64,7 +64,7 @@ from .dynamics import (
     suspension_deflections,
     vector_field,
 )
-from .equilibrium import static_equilibrium
+from .equilibrium import solve_static
 from .errors import InputError
 from .integrate import make_road, simulate
 from .leveling import jounce_stop_ft
@@ -87,8 +87,6 @@ SETTLE_PITCH_RAD = 1.0e-5
 SETTLE_HEIGHT_FT = 0.001 * INCH
 """Largest CG height change over the last 0.5 s of a settled run (0.001 in)."""
 
-_simulate = eqx.filter_jit(simulate)
-_static_equilibrium = eqx.filter_jit(static_equilibrium)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,7 +169,7 @@ def start_1978(vehicle: Vehicle) -> np.ndarray:
         tire = _segment_line(w.tire_spring, avg + float(w.weight), f"wheel {i + 1} tire spring")
         wheels.append(dataclasses.replace(w, spring=spring, tire_spring=tire))
     lin = physics_only(dataclasses.replace(vehicle, wheels=tuple(wheels)))
-    q, res = _static_equilibrium(lin, JaxOps(EXACT))
+    q, res = solve_static(lin)
     q = np.asarray(q, float)
     weight = float(vehicle.sprung_weight + vehicle.unsprung_weight)
     if not (np.all(np.isfinite(q)) and float(res) <= 1e-6 * weight):
@@ -326,7 +324,8 @@ def data_check(vehicle: Vehicle, *, dt: float | None = None,
     if start == "exact":
         ground = level(131.0, 132, label="FLAT LEVEL ROAD", name="LEVELRD")
         road = make_road(vehicle, ground)
-        traj = _simulate(vehicle, road, jnp.asarray(SPEED_MPH * MPH), dt=dt, n_steps=n_steps)
+        # Eager: the package's shared kernels (compiled once per vehicle structure).
+        traj = simulate(vehicle, road, SPEED_MPH * MPH, dt=dt, n_steps=n_steps)
         _validate.check_run(traj, label=f"data check of {vehicle.name}")
         q = np.asarray(traj.q, float)
         t = np.asarray(traj.ts, float)
