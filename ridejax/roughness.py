@@ -30,9 +30,9 @@ waves while the ride is set by those near the vehicle's body and wheel modes (ro
 5-30 ft at ride speeds): the upper limit decides how rough a given RMS rides.  As a
 sanity check against the one surveyed run the report prints (Figure 2: the M151A1 over
 APG31, 401 points at 1 ft, 3.88 in RMS, 15 mph: 5.02 W), the Appendix I jeep over
-3.88 in profiles of this spectrum at 15 mph absorbs 5.7-6.4 W (four seeds); a 100 ft
-upper limit would give about 22 W and 50 ft about 65 W.  One number from one vehicle:
-a plausibility check, not a validation (terrains/README.md).
+3.88 in profiles of this spectrum at 15 mph absorbs 2.97-4.76 W (seeds 1-4; the README
+states it and ``tests/test_readme.py`` recomputes it).  One number from one vehicle: a
+plausibility check, not a validation (terrains/README.md).
 """
 
 from __future__ import annotations
