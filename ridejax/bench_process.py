@@ -13,7 +13,11 @@ output.  This module times whole processes, each a fresh ``python -m ridejax.cli
 * ``ridejax surface m151a1 --terrain terrains/random --speeds 2:1:31`` (10 x 30): empty
   cache, warm, and the pre-0.2 path (every run padded to the longest, a static step
   count: ``RIDEJAX_SWEEP_PADDED=1``, and no cache), with the executed / useful steps;
-* the same 10 courses at 100 speeds (2-31 mph), warm, against the 10 x 30.
+* the same 10 courses at 100 speeds (2-31 mph), warm, against the 10 x 30;
+* compile time against the wheel count: one ``ridejax.ride`` of the Appendix I jeep and
+  of the same jeep with 12 wheels a side (:func:`spread_wheels`), each in a fresh
+  process with the cache off, XLA's compile seconds as JAX reports them
+  (:func:`ridejax.xla_options.compile_stats`).
 
 Each warm figure is the best of ``repeats`` processes; cold ones are single.
 """
@@ -28,11 +32,50 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["process_figures", "format_process", "TARGETS"]
+__all__ = ["process_figures", "format_process", "spread_wheels", "TARGETS"]
 
 TARGETS = {"ride_warm_units": 2.0, "surface_warm_units": 3.0, "surface_cold_units": 10.0,
-           "surface_vs_padded": 1 / 3, "surface_100_vs_30": 2.5, "executed_over_useful": 1.10}
+           "surface_vs_padded": 1 / 3, "surface_100_vs_30": 2.5, "executed_over_useful": 1.10,
+           "compile_12_wheels_vs_jeep": 1.5}
 """Issue 12's targets, in start-up units or as ratios."""
+
+
+def spread_wheels(vehicle, n: int):
+    """A two-axle vehicle with ``n`` wheels a side spread evenly over its wheelbase: the
+    front half with the front wheel's curves, the rear half with the rear's, each of
+    ``2 / n`` of its weight (a stand-in for a many-wheeled vehicle of the same mass)."""
+    import equinox as eqx
+    import jax.numpy as jnp
+    import numpy as np
+
+    front, rear = vehicle.wheels
+    xs = np.linspace(float(front.x), float(rear.x), n)
+    wheels = tuple(eqx.tree_at(lambda w: (w.x, w.weight), base,
+                               (jnp.asarray(x), base.weight * 2 / n))
+                   for base, x in ((front if i < n / 2 else rear, x) for i, x in enumerate(xs)))
+    return eqx.tree_at(lambda v: v.wheels, vehicle, wheels)
+
+
+_COMPILE_SCRIPT = """
+import json, sys, time
+import ridejax
+from ridejax.bench_process import spread_wheels
+from ridejax.xla_options import compile_stats
+veh = ridejax.load_vehicle("m151a1")
+n = int(sys.argv[1])
+veh = veh if n == 2 else spread_wheels(veh, n)
+stats = compile_stats()
+t0 = time.perf_counter()
+ridejax.ride(veh, ridejax.load_terrain("BUMPS3"), 10.0)
+print(json.dumps({"wall_s": time.perf_counter() - t0, "compile_s": stats.compile_s,
+                  "trace_s": stats.trace_s, "lower_s": stats.lower_s}))
+"""
+
+
+def _compile_figure(n_wheels: int, env: dict) -> dict:
+    _, text = _timed([sys.executable, "-c", _COMPILE_SCRIPT, str(n_wheels)],
+                     {**env, "RIDEJAX_CACHE": "0"}, capture=True)
+    return json.loads(text.strip().splitlines()[-1])
 
 
 def _terrains() -> str:
@@ -103,8 +146,14 @@ def process_figures(*, repeats: int = 2, full: bool = True, progress=None) -> di
             say(f"surface 10 x 30: empty cache {out['surface_cold_s']:.2f} s, warm "
                 f"{out['surface_warm_s']:.2f} s, padded path {out['surface_padded_s']:.2f} s;"
                 f" 10 x 100 warm {out['surface_100_warm_s']:.2f} s")
+        jeep, many = _compile_figure(2, base), _compile_figure(12, base)
+        out["compile_jeep"], out["compile_12_wheels"] = jeep, many
+        say(f"compile (cache off): jeep {jeep['compile_s']:.2f} s, 12 wheels a side "
+            f"{many['compile_s']:.2f} s")
     u = out["unit_s"]
     out["ratios"] = {"ride_warm_units": out["ride_warm_s"] / u,
+                     "compile_12_wheels_vs_jeep": (out["compile_12_wheels"]["compile_s"]
+                                                   / out["compile_jeep"]["compile_s"]),
                      "ride_cold_units": out["ride_cold_s"] / u,
                      "ride_cold_vs_no_cache": out["ride_cold_s"] / out["ride_no_cache_s"]}
     if full:
@@ -129,7 +178,13 @@ def format_process(p: dict) -> list[str]:
              f"'import jax; jax.numpy.zeros(1)' = {p['unit_s']:.2f} s):",
              f"   ride (Appendix I): warm {p['ride_warm_s']:.2f} s = "
              f"{r['ride_warm_units']:.2f} units{mark('ride_warm_units', r['ride_warm_units'])}; "
-             f"cold {p['ride_cold_s']:.2f} s; cache off {p['ride_no_cache_s']:.2f} s"]
+             f"cold {p['ride_cold_s']:.2f} s; cache off {p['ride_no_cache_s']:.2f} s",
+             f"   compile of one ride (cache off), 12 wheels a side / the jeep's 2: "
+             f"{p['compile_12_wheels']['compile_s']:.2f} s / {p['compile_jeep']['compile_s']:.2f}"
+             f" s = {r['compile_12_wheels_vs_jeep']:.2f}"
+             f"{mark('compile_12_wheels_vs_jeep', r['compile_12_wheels_vs_jeep'])}; trace + "
+             f"lower {p['compile_12_wheels']['trace_s'] + p['compile_12_wheels']['lower_s']:.2f}"
+             f" s / {p['compile_jeep']['trace_s'] + p['compile_jeep']['lower_s']:.2f} s"]
     if "surface_warm_s" in p:
         lines += [
             f"   surface 10 x 30: warm {p['surface_warm_s']:.2f} s = "

@@ -215,6 +215,25 @@ def _prepared(c: PiecewiseLinear) -> PiecewiseLinear | _Prepared:
     return _Prepared(ys[0], c.slope_lo, xs[0], xs, _split(jnp.diff(c.segment_slopes)))
 
 
+def as_prepared(c):
+    """``c`` in ramp-sum form (:class:`_Prepared`) where it can be (see :func:`_prepared`);
+    a curve already prepared, or None, as it is."""
+    return c if c is None or isinstance(c, _Prepared) else _prepared(c)
+
+
+def pad_prepared(c, n_knots: int):
+    """A prepared curve with knots added up to ``n_knots``, each with a zero slope change
+    at its first knot: it evaluates to the same values (every added term is an exact
+    zero), so curves of different knot counts stack into one array of curves.  Anything
+    else is returned as it is."""
+    if not isinstance(c, _Prepared) or len(c.knots) >= n_knots:
+        return c
+    extra = n_knots - len(c.knots)
+    zero = jnp.zeros_like(c.x0)
+    return _Prepared(c.y0, c.slope_lo, c.x0, c.knots + (c.x0,) * extra,
+                     c.dslopes + (zero,) * extra)
+
+
 def from_card(
     slopes,
     intercepts,

@@ -31,6 +31,9 @@ where ``M, J`` are half the sprung mass and pitch inertia (one side) and ``x_att
 The equations are written once, over a small backend (``ops``) that supplies ``sin``,
 ``cos``, the contact ramp and curve evaluation; :class:`JaxOps` evaluates them with
 ``jax.numpy`` (exact or smoothed curves), and the CasADi reference path supplies its own.
+One wheel's forces are one function (``_wheel_force``); the scalar backends call it
+wheel by wheel, ``jax.numpy`` maps it over arrays of wheels (:class:`WheelArrays`), so
+the program XLA compiles stays nearly the same size whatever the wheel count.
 """
 
 from __future__ import annotations
@@ -38,11 +41,13 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
-from .curves import PiecewiseLinear, smooth_ramp, smooth_step
+from .curves import PiecewiseLinear, as_prepared, pad_prepared, smooth_ramp, smooth_step
 from .units import G
 from .vehicle import Vehicle
 
@@ -211,9 +216,21 @@ def unstack(a) -> tuple:
 
 @dataclasses.dataclass(frozen=True)
 class JaxOps:
-    """``jax.numpy`` backend of the equations of motion."""
+    """``jax.numpy`` backend of the equations of motion.
+
+    Attributes:
+        smoothing: the curves' smoothing (:class:`Smoothing`).
+        wheel_arrays: evaluate the wheels over arrays (:class:`WheelArrays`: the program
+            does not grow with the wheel count; for the static solve, the validation's
+            linearisation, anything compiled per vehicle and run once) or wheel by wheel
+            (False: the RK4 time loop, where the per-dof scalars of
+            :func:`ridejax.integrate._setup` vectorize across a batch of runs; the
+            arrays layout measured 0.7-0.85x the batched throughput on the jeep and
+            0.5x on tracked6).
+    """
 
     smoothing: Smoothing = EXACT
+    wheel_arrays: bool = True
 
     sin = staticmethod(_sin)
     cos = staticmethod(_cos)
@@ -307,61 +324,87 @@ def _attachments(q, v, vehicle: Vehicle, ops, trig=None):
 def suspension_deflections(q, v, vehicle: Vehicle, ops=JaxOps()):
     """Deflection (ft) and deflection rate (ft/s) of each suspension, jounce positive."""
     n = vehicle.n_wheels
+    if isinstance(ops, JaxOps) and ops.wheel_arrays:
+        h, hd = _attachment_arrays(q, v, vehicle, _trig(q, vehicle, ops), wheel_arrays(vehicle))
+        return _wheels_of(q, n) - h, _wheels_of(v, n) - hd
     att = _attachments(q, v, vehicle, ops)
     d = [q[2 + i] - att[i][0] for i in range(n)]
     dd = [v[2 + i] - att[i][1] for i in range(n)]
     return ops.stack(d), ops.stack(dd)
 
 
-def generalized_forces(q, v, road: RoadInput, vehicle: Vehicle, ref: StaticReference, ops):
-    """Generalized forces ``(ndof,)`` (lb, or lb-ft for angles), gravity included."""
-    return _forces(q, v, road, vehicle, ref, ops, _trig(q, vehicle, ops))
+def generalized_forces(q, v, road: RoadInput, vehicle: Vehicle, ref: StaticReference, ops,
+                       arrays=None):
+    """Generalized forces ``(ndof,)`` (lb, or lb-ft for angles), gravity included.
+
+    ``arrays``: the vehicle's :func:`wheel_arrays`, when a caller that evaluates the
+    forces many times (a solver loop) made them once; ``jax.numpy`` backend only.
+    """
+    return _forces(q, v, road, vehicle, ref, ops, _trig(q, vehicle, ops), arrays)
 
 
-def _forces(q, v, road, vehicle, ref, ops, trig):
-    """:func:`generalized_forces` given the pitch angles' ``(sin, cos)`` (see ``_trig``)."""
+def _wheel_force(w, d, dd, td, tdd, ops):
+    """One wheel's suspension force (lb, positive pushes the hull up and the wheel down)
+    and tire force (lb, >= 0), at suspension deflection ``d`` (ft, jounce +) and rate
+    ``dd`` (ft/s), tire deflection ``td`` (ft) and rate ``tdd`` (ft/s)."""
+    f = ops.curve(w.spring, d, "deflection")
+    if w.damper is not None:
+        rate = dd if w.damper.two_way else ops.ramp(dd, "rate")
+        f = f + ops.curve(w.damper.curve, rate, "rate")
+    # Tire: deflection r - w; it only pushes, and its damper acts only in contact.
+    contact = ops.ramp(td, "deflection")
+    t_force = ops.curve(w.tire_spring, contact, "deflection") + ops.step(
+        td, "deflection"
+    ) * ops.curve(w.tire_damper, tdd, "rate")
+    return f, ops.ramp(t_force, "force")
+
+
+def _forces(q, v, road, vehicle, ref, ops, trig, arrays=None):
+    """:func:`generalized_forces` given the pitch angles' ``(sin, cos)`` (see ``_trig``).
+
+    The same equations in two layouts: wheel by wheel (the CasADi reference, the NumPy
+    baseline: scalar backends), and over arrays of wheels for ``jax.numpy``
+    (:func:`_forces_over_wheels`, with ``arrays`` the vehicle's :func:`wheel_arrays`
+    when the caller made them once), so that the program XLA compiles does not grow
+    with the wheel count.
+    """
+    if isinstance(ops, JaxOps) and ops.wheel_arrays:
+        arrays = wheel_arrays(vehicle) if arrays is None else arrays
+        return _forces_over_wheels(q, v, road, vehicle, ref, ops, trig, arrays)
     n = vehicle.n_wheels
-    z = q[0]
-    zd, thd = v[0], v[1]
-    s, c = trig[0]
     att = _attachments(q, v, vehicle, ops, trig)
-
     group = getattr(ops, "group", None)
     defl = [q[2 + i] - att[i][0] for i in range(n)] + [v[2 + i] - att[i][1] for i in range(n)]
     if group is not None:
         # Only the gradient needs these grouped: their cotangents feed every state's.
         defl = group(defl, forward=False)
-    f_susp = []
-    t_forces = []
+    f_susp, t_forces = [], []
     for i, w in enumerate(vehicle.wheels):
-        d, dd = defl[i], defl[n + i]
-        f = ops.curve(w.spring, d, "deflection")
-        if w.damper is not None:
-            rate = dd if w.damper.two_way else ops.ramp(dd, "rate")
-            f = f + ops.curve(w.damper.curve, rate, "rate")
+        f, t = _wheel_force(w, defl[i], defl[n + i], road.height[i] - q[2 + i],
+                            road.rate[i] - v[2 + i], ops)
         f_susp.append(f)
-        # Tire: deflection r - w; it only pushes, and its damper acts only in contact.
-        td = road.height[i] - q[2 + i]
-        tdd = road.rate[i] - v[2 + i]
-        contact = ops.ramp(td, "deflection")
-        t_force = ops.curve(w.tire_spring, contact, "deflection") + ops.step(
-            td, "deflection"
-        ) * ops.curve(w.tire_damper, tdd, "rate")
-        t_forces.append(ops.ramp(t_force, "force"))
+        t_forces.append(t)
     if group is not None:
         # Each force feeds heave, pitch and its wheel: evaluate it once, not three times.
         both = group(f_susp + t_forces)
         f_susp, t_forces = list(both[:n]), list(both[n:])
-
     f_heave = -(vehicle.sprung_weight / 2.0)
     moment = 0.0
     f_wheel = []
     for i, w in enumerate(vehicle.wheels):
-        f = f_susp[i]
-        f_heave = f_heave + f
-        moment = moment + att[i][2] * f
-        f_wheel.append(-f + t_forces[i] - w.weight)
+        f_heave = f_heave + f_susp[i]
+        moment = moment + att[i][2] * f_susp[i]
+        f_wheel.append(-f_susp[i] + t_forces[i] - w.weight)
+    f_heave, moment = _hull_extras(q, v, road, vehicle, ref, ops, trig, f_heave, moment)
+    f_beam = [t.arm * trig[1 + k][1] * (f_susp[t.front] - f_susp[t.front + 1])
+              for k, t in enumerate(vehicle.tandems)]
+    return ops.stack([f_heave, moment * trig[0][1], *f_wheel, *f_beam])
 
+
+def _hull_extras(q, v, road, vehicle, ref, ops, trig, f_heave, moment):
+    """Heave force and pitch moment with the sprocket's and the hitch's added."""
+    z, zd, thd = q[0], v[0], v[1]
+    s, c = trig[0]
     if vehicle.sprocket is not None:
         sp = vehicle.sprocket
         gap = sp.clearance + (z + sp.x * s - ref.sprocket) - (road.sprocket_height - ref.ground)
@@ -373,12 +416,158 @@ def _forces(q, v, road, vehicle, ref, ops, trig):
         f_h = -hi.rate * (z + hi.x * s - ref.hitch) - hi.damping * (zd + hi.x * c * thd)
         f_heave = f_heave + f_h
         moment = moment + hi.x * f_h
+    return f_heave, moment
 
-    f_beam = []
-    for k, t in enumerate(vehicle.tandems):
-        f_beam.append(t.arm * trig[1 + k][1] * (f_susp[t.front] - f_susp[t.front + 1]))
 
-    return ops.stack([f_heave, moment * c, *f_wheel, *f_beam])
+def _wheels_of(x, n: int):
+    """Entries ``2 .. 2 + n`` of a state (a tuple of per-dof scalars, or an array), as
+    an ``(n,)`` array."""
+    return jnp.stack(x[2 : 2 + n]) if isinstance(x, tuple) else x[2 : 2 + n]
+
+
+def _forces_over_wheels(q, v, road, vehicle, ref, ops, trig, arrays):
+    """:func:`_forces` with every per-wheel quantity an ``(N,)`` array.
+
+    The wheels are evaluated by one ``jax.vmap`` of :func:`_wheel_force` per group of
+    wheels with the same structure (curves padded to a common knot count with zero
+    slope changes, which add exact zeros), so a vehicle of identical road wheels is one
+    group whatever their number.  The fusion boundaries of :meth:`JaxOps.group` hold the
+    deflections' cotangents and the forces, as in the wheel-by-wheel layout.
+    """
+    n = vehicle.n_wheels
+    c = trig[0][1]
+    h, hd = _attachment_arrays(q, v, vehicle, trig, arrays)
+    w_q, w_v = _wheels_of(q, n), _wheels_of(v, n)
+    # Only the gradient needs these grouped: their cotangents feed every state's.
+    d, dd = ops.group([w_q - h, w_v - hd], forward=False)
+    f_susp, t_forces = arrays.over(lambda w, *u: _wheel_force(w, *u, ops), d, dd,
+                                   road.height - w_q, road.rate - w_v)
+    # Each force feeds heave, pitch and its wheel: evaluate it once, not three times.
+    f_susp, t_forces = ops.group([f_susp, t_forces])
+    f_heave = -(vehicle.sprung_weight / 2.0) + jnp.sum(f_susp)
+    moment = jnp.sum(arrays.x_att * f_susp)
+    f_heave, moment = _hull_extras(q, v, road, vehicle, ref, ops, trig, f_heave, moment)
+    parts = [jnp.stack([f_heave, moment * c]), -f_susp + t_forces - arrays.weight]
+    if vehicle.tandems:
+        parts.append(jnp.stack([t.arm * trig[1 + k][1] * (f_susp[t.front] - f_susp[t.front + 1])
+                                for k, t in enumerate(vehicle.tandems)]))
+    return jnp.concatenate(parts)
+
+
+def _attachment_arrays(q, v, vehicle: Vehicle, trig, arrays):
+    """:func:`_attachments` as ``(N,)`` arrays: height (ft) and rate (ft/s)."""
+    n = vehicle.n_wheels
+    z, zd, thd = q[0], v[0], v[1]
+    s, c = trig[0]
+    h = z + arrays.x_att * s
+    hd = zd + arrays.x_att * c * thd
+    if vehicle.tandems:
+        # A tandem wheel hangs from its end of the beam: +-a sin(phi) from the pivot.
+        zero = jnp.zeros(())
+        s_phi, c_phi_rate = [], []
+        for i in range(n):
+            tw = vehicle.tandem_of(i)
+            k = None if tw is None else tw[0]
+            s_phi.append(zero if k is None else trig[1 + k][0])
+            c_phi_rate.append(zero if k is None else trig[1 + k][1] * v[2 + n + k])
+        h = h + arrays.arm * jnp.stack(s_phi)
+        hd = hd + arrays.arm * jnp.stack(c_phi_rate)
+    return h, hd
+
+
+class WheelArrays(eqx.Module):
+    """A vehicle's per-wheel constants as arrays over the wheels, made once per run.
+
+    Attributes:
+        x_att: ``(N,)`` moment arm of each suspension (its ``x``, or its tandem's pivot),
+            ft.
+        weight: ``(N,)`` unsprung weights, lb.
+        arm: ``(N,)`` signed beam arm of a tandem wheel (+a front, -a rear), 0 for the
+            others, ft.
+        groups: the wheels of each structure, stacked (:func:`wheel_groups`).
+        indices: the wheel indices of each group (static).
+    """
+
+    x_att: Array
+    weight: Array
+    arm: Array
+    groups: tuple
+    indices: tuple = eqx.field(static=True)
+
+    def over(self, fun, *arrays):
+        """``fun(wheel, *row)`` for every wheel by one ``jax.vmap`` per group; ``arrays``
+        and the results are ``(N,)`` (or pytrees of them), in wheel order."""
+        vfun = jax.vmap(fun)
+        if len(self.groups) == 1:
+            return vfun(self.groups[0], *arrays)
+        outs, order = [], []
+        for idx, stacked in zip(self.indices, self.groups, strict=True):
+            sel = np.asarray(idx)
+            outs.append(vfun(stacked, *jax.tree.map(lambda a: a[sel], arrays)))
+            order += list(idx)
+        back = np.argsort(np.asarray(order))
+        return jax.tree.map(lambda *xs: jnp.concatenate(xs)[back], *outs)
+
+
+def wheel_arrays(vehicle: Vehicle) -> WheelArrays:
+    """The :class:`WheelArrays` of ``vehicle`` (make it outside a time loop: the stacking
+    is then done once, not at every stage)."""
+    x_att, arm = [], []
+    for i, w in enumerate(vehicle.wheels):
+        tw = vehicle.tandem_of(i)
+        if tw is None:
+            x_att.append(w.x)
+            arm.append(jnp.zeros(()))
+        else:
+            t = vehicle.tandems[tw[0]]
+            x_att.append(t.pivot_x)
+            arm.append(tw[1] * t.arm)
+    groups = wheel_groups(vehicle.wheels)
+    return WheelArrays(jnp.stack(x_att), jnp.stack([w.weight for w in vehicle.wheels]),
+                       jnp.stack(arm), tuple(g for _, g in groups),
+                       tuple(tuple(i) for i, _ in groups))
+
+
+def wheel_groups(wheels) -> list[tuple[list[int], object]]:
+    """The wheels in groups of one structure: ``[(indices, stacked wheel), ...]``.
+
+    Every curve is in ramp-sum form, padded to the largest knot count of its kind on
+    the vehicle (:func:`ridejax.curves.pad_prepared`: same values), so wheels differ in
+    structure only by their damper (none, one-way, two-way).  The stacked wheel has
+    every leaf with a leading axis of the group's size, for ``jax.vmap``.
+    """
+    uniform = _uniform_wheels(wheels)
+    groups: dict = {}
+    for i, w in enumerate(uniform):
+        key = (jax.tree.structure(w), tuple(jnp.shape(x) for x in jax.tree.leaves(w)))
+        groups.setdefault(key, []).append(i)
+    return [(idx, jax.tree.map(lambda *xs: jnp.stack(xs), *[uniform[i] for i in idx]))
+            for idx in groups.values()]
+
+
+def _uniform_wheels(wheels):
+    """The wheels with every curve in ramp-sum form (:class:`ridejax.curves._Prepared`),
+    each kind of curve padded to the largest knot count of its kind on the vehicle."""
+    kinds = ("spring", "damper", "tire_spring", "tire_damper")
+
+    def curve(w, kind):
+        if kind == "damper":
+            return None if w.damper is None else w.damper.curve
+        return getattr(w, kind)
+
+    prepared = [{k: None if curve(w, k) is None else as_prepared(curve(w, k)) for k in kinds}
+                for w in wheels]
+    top = {k: max((len(p[k].knots) for p in prepared if hasattr(p[k], "knots")), default=0)
+           for k in kinds}
+    out = []
+    for w, p in zip(wheels, prepared, strict=True):
+        padded = {k: pad_prepared(p[k], top[k]) for k in kinds}
+        damper = (None if w.damper is None
+                  else dataclasses.replace(w.damper, curve=padded["damper"]))
+        out.append(dataclasses.replace(w, spring=padded["spring"], damper=damper,
+                                       tire_spring=padded["tire_spring"],
+                                       tire_damper=padded["tire_damper"]))
+    return out
 
 
 def vector_field(t, y, args):

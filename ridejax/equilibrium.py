@@ -54,13 +54,14 @@ from ._aot import kept
 from .dynamics import (
     EXACT,
     JaxOps,
-    Smoothing,
     RoadInput,
+    Smoothing,
     StaticReference,
     generalized_forces,
     masses,
     n_dof,
     suspension_deflections,
+    wheel_arrays,
 )
 from .vehicle import Vehicle, physics_only
 
@@ -101,17 +102,17 @@ def _solve_curve(curve, target, width, x0=0.0, iters=30):
 
 def _initial_guess(vehicle: Vehicle, ops: JaxOps) -> Array:
     """The classic first guess, each spring at the average load (the fallback's start)."""
-    n = vehicle.n_wheels
     w_def = ops.smoothing.deflection
-    load = vehicle.sprung_weight / (2.0 * n)  # the classic "average static load"
-    ws, ds = [], []
-    for w in vehicle.wheels:
+    load = vehicle.sprung_weight / (2.0 * vehicle.n_wheels)  # the classic "average static load"
+
+    def wheel(w):
         d0 = 0.0 if vehicle.leveled else _solve_curve(w.spring, load, w_def)
         t0 = _solve_curve(w.tire_spring, load + w.weight, w_def, x0=1e-3)
-        ws.append(-t0)
-        ds.append(d0)
-    ws = jnp.stack(ws)
-    z = jnp.mean(ws - jnp.stack(ds))
+        return -t0, jnp.asarray(d0, dtype=float)
+
+    # One loop per group of alike wheels, not two per wheel.
+    ws, ds = wheel_arrays(vehicle).over(wheel)
+    z = jnp.mean(ws - ds)
     return jnp.concatenate([jnp.stack([z, 0.0 * z]), ws, jnp.zeros(len(vehicle.tandems))])
 
 
@@ -120,17 +121,19 @@ def _kinks(vehicle: Vehicle, ops: JaxOps):
 
     Returns:
         ``(deflections, knots)``: ``deflections(q)`` is ``(2N,)``, the suspension then the
-        tire deflections, ft; ``knots`` a ``(2N,)`` tuple of the knot abscissae (ft) of
-        each one's curve, the tire's contact (0) included.  With smoothed curves each
-        knot becomes the two ends of its blend.
+        tire deflections, ft; ``knots`` a ``(2N, K)`` array of the knot abscissae (ft) of
+        each one's curve, the tire's contact (0) included, NaN-padded to the longest.
+        With smoothed curves each knot becomes the two ends of its blend.
     """
     n = vehicle.n_wheels
     width = ops.smoothing.deflection
     offsets = (0.0,) if width == 0.0 else (-width, width)
     spread = lambda x: jnp.concatenate([x + o for o in offsets])  # noqa: E731
-    knots = tuple(spread(w.spring.x) for w in vehicle.wheels)
-    knots += tuple(spread(jnp.concatenate([jnp.zeros(1), w.tire_spring.x]))
-                   for w in vehicle.wheels)
+    rows = [spread(w.spring.x) for w in vehicle.wheels]
+    rows += [spread(jnp.concatenate([jnp.zeros(1), w.tire_spring.x])) for w in vehicle.wheels]
+    width_k = max(r.shape[0] for r in rows)
+    knots = jnp.stack([jnp.concatenate([r, jnp.full(width_k - r.shape[0], jnp.nan)])
+                       for r in rows])
 
     def deflections(q):
         d, _ = suspension_deflections(q, jnp.zeros_like(q), vehicle, ops)
@@ -231,7 +234,7 @@ def _load(residual, q_classic, mass, tol, is_angle, kinks):
         # them (or at t = 1) the step passes a minimum of V (an equilibrium on its line):
         # stop at the first one instead of jumping into a farther basin.
         d0, rate = jax.jvp(deflections, (q,), (dq,))
-        ts = jnp.concatenate([(x - d0[e]) / rate[e] for e, x in enumerate(knots)])
+        ts = ((knots - d0[:, None]) / rate[:, None]).ravel()  # NaN where padded
         ts = jnp.where(jnp.isfinite(ts) & (ts > 0.0) & (ts < 1.0), ts, 1.0)
         ts = jnp.sort(jnp.concatenate([ts, jnp.ones(1)]))
         gs = jax.vmap(lambda t: -jnp.dot(residual(q + t * dq) - offset, dq))(ts)
@@ -277,13 +280,14 @@ def static_equilibrium(
     ref = StaticReference(zero, zero, zero)
     v0 = jnp.zeros(nd)
 
-    def residual(q, veh):
-        return generalized_forces(q, v0, road, veh, ref, ops)
+    def residual(q, veh, arrays=None):
+        return generalized_forces(q, v0, road, veh, ref, ops, arrays)
 
     # The search runs on a gradient-stopped vehicle (a while_loop has no reverse mode);
     # the gradient comes from the implicit step below.
     bare_ng = jax.lax.stop_gradient(bare)
-    res_ng = lambda q: residual(q, bare_ng)  # noqa: E731
+    arrays_ng = wheel_arrays(bare_ng)  # stacked once, outside the solver's loop
+    res_ng = lambda q: residual(q, bare_ng, arrays_ng)  # noqa: E731
 
     weight = bare_ng.sprung_weight / 2.0 + sum(w.weight for w in bare_ng.wheels)
     tol = _TOL_REL * weight

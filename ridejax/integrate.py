@@ -58,6 +58,7 @@ from .dynamics import (
     masses,
     n_dof,
     unstack,
+    wheel_arrays,
 )
 from .equilibrium import solve_static, static_equilibrium
 from .errors import InputError
@@ -481,7 +482,7 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
         hitch=(q0[0] + vehicle.hitch.x * jnp.sin(q0[1])) if vehicle.hitch else zeros,
         ground=ground0 if vehicle.sprocket else zeros,
     )
-    ops = JaxOps(smoothing)
+    ops = JaxOps(smoothing, wheel_arrays=False)  # per-dof scalars batch faster
     inv_m = 1.0 / masses(vehicle)
     xd, yd = vehicle.driver_x, vehicle.driver_y
     # Curve constants (segment slopes, knots as scalars) computed once, outside the loop.
@@ -490,11 +491,14 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
 
     def make_step(pveh, stages: bool = False):
         # The RK4 step over the prepared vehicle ``pveh`` (the discrete adjoint of
-        # ridejax.adjoint rebuilds it from its own curve inputs).  ``stages=True``
+        # ridejax.adjoint rebuilds it from its own curve inputs).  Its per-wheel
+        # constants are stacked here, once, not at every stage.  ``stages=True``
         # also returns the stage states and the roads each stage saw.
+        arrays = wheel_arrays(pveh) if ops.wheel_arrays else None
+
         def accel(q, v, r, trig=None):
             trig = _trig(q, pveh, ops) if trig is None else trig
-            return unstack(_forces(q, v, r, pveh, ref, ops, trig) * inv_m)
+            return unstack(_forces(q, v, r, pveh, ref, ops, trig, arrays) * inv_m)
 
         def axpy(y, x, h):
             return tuple(yi + h * xi for yi, xi in zip(y, x, strict=True))

@@ -55,10 +55,9 @@ import numpy as np
 from . import metrics
 from ._aot import kept
 from .dynamics import EXACT, Smoothing, n_dof
-from .errors import InputError
 from .equilibrium import solve_static
-from .integrate import (DEFAULT_DT, LEAD_FT, Road, Trajectory, make_road, simulate_run,
-                        steps_for)
+from .errors import InputError
+from .integrate import DEFAULT_DT, LEAD_FT, Road, Trajectory, make_road, simulate_run, steps_for
 from .streaming import metrics_run
 from .terrain import Terrain, rms_roughness_in
 from .units import MPH

@@ -116,3 +116,40 @@ def test_frequency_response_matches_linear_model(freq_hz):
     # Static pitch (cos theta ~ 1 - 2e-5), the linear-interpolated profile ((k dx)^2/8
     # < 1e-4 at 9 Hz) and RK4 at 1 ms (error ~ (omega dt)^4) are all well under 0.5 %.
     assert abs(sim - expected) / abs(expected) < 5e-3
+
+
+@pytest.mark.parametrize("smoothing", ["exact", "smoothed"])
+def test_wheel_arrays_layout_equals_wheel_by_wheel(smoothing):
+    """The JAX layout (every wheel quantity an array, one vmap per wheel structure, curves
+    padded with zero slope changes) is the same equations as the wheel-by-wheel one:
+    forces and their Jacobian agree to rounding (1e-13 of the largest entry: a sum over
+    wheels in another order) on vehicles with tandems, a hitch, a sprocket, one-way and
+    missing dampers and curves of different knot counts."""
+    import vehicles
+    from ridejax.bench_process import spread_wheels
+    from ridejax.dynamics import DEFAULT_SMOOTHING, generalized_forces, n_dof
+    from ridejax.run import load_vehicle
+
+    ops = JaxOps(EXACT if smoothing == "exact" else DEFAULT_SMOOTHING)
+    fleet = {"m151a1": load_vehicle("m151a1"), "tracked6": load_vehicle("tracked6"),
+             "truck_tandem_hitch": vehicles.truck_tandem_hitch(), "12 wheels": spread_wheels(load_vehicle("m151a1"), 12)}
+    rng = np.random.default_rng(7)
+    ref = StaticReference(jnp.asarray(0.1), jnp.asarray(-0.1), jnp.asarray(0.0))
+    for name, veh in fleet.items():
+        nd, nw = n_dof(veh), veh.n_wheels
+
+        def value_and_jacobian(y, road, ops, nd=nd, veh=veh):
+            def f(y):
+                return generalized_forces(y[:nd], y[nd:], road, veh, ref, ops)
+            return f(y), jax.jacfwd(f)(y)
+
+        arrays = jax.jit(lambda y, r, veh=veh, vj=value_and_jacobian: vj(y, r, ops))
+        by_wheel = jax.jit(lambda y, r, veh=veh, vj=value_and_jacobian: vj(
+            y, r, JaxOps(ops.smoothing, wheel_arrays=False)))
+        for _ in range(5):
+            y = jnp.asarray(np.concatenate([rng.normal(size=nd) * 0.05, rng.normal(size=nd)]))
+            road = RoadInput(jnp.asarray(rng.normal(size=nw) * 0.05),
+                             jnp.asarray(rng.normal(size=nw)), jnp.asarray(0.2))
+            (a, ja), (b, jb) = arrays(y, road), by_wheel(y, road)
+            assert float(jnp.max(jnp.abs(a - b))) <= 1e-13 * float(jnp.max(jnp.abs(b))), name
+            assert float(jnp.max(jnp.abs(ja - jb))) <= 1e-13 * float(jnp.max(jnp.abs(jb))), name
