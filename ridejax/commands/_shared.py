@@ -222,3 +222,25 @@ def run_steps(vehicle, terrain, speed_mph: float, dt, option: str, *,
                          f"{n:.3g} steps of {step:g} s ({t:.3g} s simulated); the limit is "
                          f"{MAX_RUN_STEPS:.3g} steps", field=option, value=speed_mph)
     return n
+
+
+def dialogue_stopped(prog: str, e, outcome: str) -> int:
+    """Say why a dialogue stopped on its input and return the exit status.
+
+    ``e`` is the :class:`~ridejax.bcret.DialogueEnded` (the input ended: status 1) or
+    :class:`~ridejax.bcret.AnswerRefused` (a piped answer refused: status 2, naming its
+    line, the answer, the question and the reason) that stopped it; ``outcome`` says
+    what became of the output ("no file written", ...).
+    """
+    import sys
+
+    from ..bcret import AnswerRefused
+
+    print()
+    if isinstance(e, AnswerRefused):
+        print(f"{prog}: standard input line {e.number}: the answer {e.answer!r} to "
+              f"{e.question!r} is refused: {e.reason}; {outcome} (piped answers are not "
+              "asked again)", file=sys.stderr)
+        return 2
+    print(f"{prog}: input ended at {e.question!r}; {outcome}", file=sys.stderr)
+    return 1

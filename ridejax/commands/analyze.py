@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import sys
 
-from ._shared import add_force, guard
+from ._shared import add_force, dialogue_stopped, guard
 
 HELP = "post-process a run record (BANALYZE): signals by name, statistics, PSD, histogram, plots"
 
@@ -98,18 +97,9 @@ def run(args) -> int:
                      check_output=lambda f: guard(args, {"file": f},
                                                   [args.record, args.print_file]),
                      strict=not _interactive())
-        except AnswerRefused as e:
-            print()
-            print(f"ridejax analyze: standard input line {e.number}: the answer {e.answer!r} "
-                  f"to {e.question!r} is refused: {e.reason} (piped answers are not asked "
-                  f"again); PRINT file {report.path} holds the session so far",
-                  file=sys.stderr)
-            return 2
-        except DialogueEnded as e:
-            print()
-            print(f"ridejax analyze: input ended at {e.question!r}; PRINT file {report.path} "
-                  "holds the session so far", file=sys.stderr)
-            return 1
+        except (AnswerRefused, DialogueEnded) as e:
+            return dialogue_stopped("ridejax analyze", e,
+                                    f"PRINT file {report.path} holds the session so far")
         return 0
     if args.signal is not None and args.other is not None:
         raise InputError("either --signal or --other, not both", field="--other")

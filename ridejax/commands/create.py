@@ -21,7 +21,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ._shared import guard
+from ._shared import dialogue_stopped, guard
 
 HELP = ("BCRET: the OPTIONS menu (data entry, zero pitch, data check) in engineering "
         "units, or --from SPEC.toml")
@@ -207,16 +207,9 @@ def _menu_session(args, out: Path, leveled: Path) -> int:
                     raise
                 print(f"  ** {e}")
     except DialogueEnded as e:
-        print()
-        print(f"ridejax create: input ended at {e.question!r}; no file written",
-              file=sys.stderr)
-        return 1
+        return dialogue_stopped("ridejax create", e, "no file written")
     except AnswerRefused as e:
-        print()
-        print(f"ridejax create: standard input line {e.number}: the answer {e.answer!r} to "
-              f"{e.question!r} is refused: {e.reason}; nothing written (piped answers are "
-              "not asked again)", file=sys.stderr)
-        return 2
+        return dialogue_stopped("ridejax create", e, "nothing written")
     except DataRefused as e:
         print()
         print(f"ridejax create: the vehicle entered fails the physical check: {e.reason} "

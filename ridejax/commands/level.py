@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
-from ._shared import guard, vehicle_file
+from ._shared import dialogue_stopped, guard, vehicle_file
 
 HELP = ("zero-pitch leveling: shift the spring curves so the vehicle sits level with the "
         "travel asked")
@@ -64,17 +63,8 @@ def run(args) -> int:
         a = _Asker(_input_echoing, print, strict=not _interactive())
         try:
             travel = ask_travel(a, n)
-        except DialogueEnded as e:
-            print()
-            print(f"ridejax level: input ended at {e.question!r}; no file written",
-                  file=sys.stderr)
-            return 1
-        except AnswerRefused as e:
-            print()
-            print(f"ridejax level: standard input line {e.number}: the answer {e.answer!r} "
-                  f"to {e.question!r} is refused: {e.reason}; no file written",
-                  file=sys.stderr)
-            return 2
+        except (DialogueEnded, AnswerRefused) as e:
+            return dialogue_stopped("ridejax level", e, "no file written")
     leveled = level_vehicle(vehicle, [t * INCH for t in travel])
     after = static_state(leveled)
     # Spaced: the shifted curves' computed numbers would fill the 10 columns and run
