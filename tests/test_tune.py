@@ -370,3 +370,21 @@ def test_speed_6w_hook_raises_the_limiting_speed():
     v1 = solve_limit_speed(res.vehicle, ter, 6.0, 30.0, smoothing=DEFAULT_SMOOTHING)
     assert res.history.objective[0] == pytest.approx(-v0, rel=1e-9)
     assert v1 > v0
+
+
+def test_tune_table_is_in_the_cards_units_by_default():
+    """``ridejax tune``'s table: the BCRET cards' units unless ``--units ft`` (issue 15).
+    Hand-made rows in the model's units: 0.25 ft/s is 3 in/s, 1200 lb-s/ft is 100 lb-s/in,
+    forces stay in lb."""
+    from ridejax.commands.tune import table_lines
+
+    changes = [{"name": "wheel 1 damper rate[3]", "unit": "ft/s", "before": 0.25},
+               {"name": "wheel 1 damper slope[4]", "unit": "lb-s/ft", "before": 1200.0},
+               {"name": "wheel 1 damper force[3]", "unit": "lb", "before": 150.0}]
+    written = [0.5, 600.0, 120.0]
+    rows = [line.split() for line in table_lines(changes, written, "in")[1:4]]
+    assert [r[-3:] for r in rows] == [["in/s", "3", "6"], ["lb-s/in", "100", "50"],
+                                      ["lb", "150", "120"]]
+    rows = [line.split() for line in table_lines(changes, written, "ft")[1:4]]
+    assert [r[-3:] for r in rows] == [["ft/s", "0.25", "0.5"], ["lb-s/ft", "1200", "600"],
+                                      ["lb", "150", "120"]]

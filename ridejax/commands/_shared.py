@@ -244,3 +244,25 @@ def dialogue_stopped(prog: str, e, outcome: str) -> int:
         return 2
     print(f"{prog}: input ended at {e.question!r}; {outcome}", file=sys.stderr)
     return 1
+
+
+# Model unit -> (card unit, card units per model unit): a value in the model's unit times
+# the factor is the value in the card's; a derivative per model unit divided by it.
+CARD_UNITS = {"ft": ("in", 12.0), "ft/s": ("in/s", 12.0), "lb/ft": ("lb/in", 1 / 12.0),
+              "lb-s/ft": ("lb-s/in", 1 / 12.0), "lb": ("lb", 1.0)}
+
+
+def add_units(p) -> None:
+    """The ``--units in|ft`` option of a table of breakpoints (JSON stays in ft)."""
+    p.add_argument("--units", choices=("in", "ft"), default="in",
+                   help="units of the table: in (default; those of the BCRET cards and "
+                        "questions: in, in/s, lb/in, lb-s/in) or ft (the model's: ft, "
+                        "ft/s, lb/ft, lb-s/ft).  --json is always in the model's units")
+
+
+def shown_unit(unit: str, units: str) -> tuple[str, float]:
+    """``(unit, factor)`` to show a value of model unit ``unit`` in: the model's
+    (``units="ft"``) or the cards' (``"in"``, :data:`CARD_UNITS`)."""
+    if units == "ft":
+        return unit, 1.0
+    return CARD_UNITS.get(unit, (unit, 1.0))

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+from ._shared import add_units, shown_unit
+
 HELP = ("derivatives of absorbed power and peak g with respect to every spring and damper "
         "breakpoint and end slope, ranked by effect; with --terrain ... --speeds ... "
         "--limit 6W, the derivatives of every course's 6 W speed")
@@ -61,26 +63,14 @@ def add_parser(sub):
     p.add_argument("--limit", default=None,
                    help="the surface gradient: d(limit speed)/d(parameter) for each "
                         "course, e.g. 6W (absorbed power)")
-    p.add_argument("--units", choices=("in", "ft"), default="in",
-                   help="units of the table: in (default; those of the BCRET cards and "
-                        "questions: in, in/s, lb/in, lb-s/in) or ft (the model's: ft, "
-                        "ft/s, lb/ft, lb-s/ft).  --json is always in the model's units")
+    add_units(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object keyed by wheel, curve and breakpoint")
     return p
 
 
-# Model unit -> (card unit, card units per model unit): a value in the model's unit times
-# the factor is the value in the card's; a derivative per model unit divided by it.
-CARD_UNITS = {"ft": ("in", 12.0), "ft/s": ("in/s", 12.0), "lb/ft": ("lb/in", 1 / 12.0),
-              "lb-s/ft": ("lb-s/in", 1 / 12.0), "lb": ("lb", 1.0)}
-
-
 def _in_units(row: dict, units: str) -> tuple[str, float]:
-    """``(unit, factor)`` to show ``row`` in: the model's or the cards' (see CARD_UNITS)."""
-    if units == "ft":
-        return row["unit"], 1.0
-    return CARD_UNITS.get(row["unit"], (row["unit"], 1.0))
+    return shown_unit(row["unit"], units)
 
 
 def _keyed(rows) -> dict:

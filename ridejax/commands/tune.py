@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 
-from ._shared import add_force, guard, terrain_files, vehicle_file
+from ._shared import add_force, add_units, guard, shown_unit, terrain_files, vehicle_file
 
 HELP = ("tune spring and/or damper curves for minimum mean absorbed power over terrains "
         "and speeds; write the tuned classic vehicle file")
@@ -34,6 +34,7 @@ def add_parser(sub):
     p.add_argument("--out", required=True, help="the tuned vehicle file to write")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_units(p)
     add_force(p, "the --out vehicle file")
     return p
 
@@ -101,8 +102,22 @@ def run(args) -> int:
             f"{t:.3g}" for t in res.objective_info["temperatures_g"]))
     print(res.message)
     print()
-    print(f"{'PARAMETER':<30} {'UNIT':<8} {'BEFORE':>12} {'AFTER':>12}")
-    for c, b in zip(res.changes(), back.tolist(), strict=True):
-        print(f"{c['name']:<30} {c['unit']:<8} {c['before']:>12.5g} {b:>12.5g}")
+    print("\n".join(table_lines(res.changes(), back.tolist(), args.units)))
     print(f"\ntuned vehicle written to {path}")
     return 0
+
+
+def table_lines(changes: list[dict], written: list[float], units: str) -> list[str]:
+    """The BEFORE / AFTER table of the design variables, in the cards' units
+    (``units="in"``: in, in/s, lb/in, lb-s/in) or the model's (``"ft"``).
+
+    ``changes`` as :meth:`ridejax.tune.TuneResult.changes` (model units); ``written``
+    the values as the tuned file holds them (model units)."""
+    lines = [f"{'PARAMETER':<30} {'UNIT':<8} {'BEFORE':>12} {'AFTER':>12}"]
+    for c, b in zip(changes, written, strict=True):
+        unit, k = shown_unit(c["unit"], units)
+        lines.append(f"{c['name']:<30} {unit:<8} {c['before'] * k:>12.5g} {b * k:>12.5g}")
+    which = ("the BCRET cards' (in, in/s, lb/in, lb-s/in)" if units == "in"
+             else "the model's (ft, ft/s, lb/ft, lb-s/ft)")
+    lines.append(f"UNITS: {which} (--units in|ft; --json is in the model's)")
+    return lines
