@@ -65,7 +65,7 @@ from .dynamics import (
     vector_field,
 )
 from .equilibrium import solve_static
-from .errors import InputError
+from .errors import InputError, SimulationError
 from .integrate import make_road, simulate
 from .leveling import jounce_stop_ft
 from .terrain import level
@@ -302,8 +302,6 @@ def data_check(vehicle: Vehicle, *, dt: float | None = None,
             ``dt``), an unknown ``start``, or no 1978 start (field named).
         SimulationError: the run diverged (names the time and the quantity).
     """
-    from .errors import SimulationError
-
     if start not in START_CHOICES:
         raise InputError(f"a start of {' or '.join(START_CHOICES)}", field="start",
                          value=start)

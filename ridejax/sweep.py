@@ -57,7 +57,16 @@ from ._aot import kept
 from .dynamics import EXACT, Smoothing, n_dof
 from .equilibrium import solve_static
 from .errors import InputError
-from .integrate import DEFAULT_DT, LEAD_FT, Road, Trajectory, make_road, simulate_run, steps_for
+from .integrate import (
+    DEFAULT_DT,
+    LEAD_FT,
+    Road,
+    Trajectory,
+    _concrete,
+    make_road,
+    simulate_run,
+    steps_for,
+)
 from .streaming import metrics_run
 from .terrain import Terrain, rms_roughness_in
 from .units import MPH
@@ -226,7 +235,7 @@ def _streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing, static):
 def _static_of(vehicle, smoothing, repl):
     """The shared static solve, replicated, for a concrete vehicle; None under a trace
     (the kernel then solves it, and its gradient flows)."""
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(vehicle)):
+    if not _concrete(vehicle):
         return None
     return jax.device_put(solve_static(vehicle, smoothing), repl)
 

@@ -266,3 +266,9 @@ def shown_unit(unit: str, units: str) -> tuple[str, float]:
     if units == "ft":
         return unit, 1.0
     return CARD_UNITS.get(unit, (unit, 1.0))
+
+
+def units_phrase(units: str) -> str:
+    """Which units a table of breakpoints is in, in words (see :func:`shown_unit`)."""
+    return ("the BCRET cards' (in, in/s, lb/in, lb-s/in)" if units == "in"
+            else "the model's (ft, ft/s, lb/ft, lb-s/ft)")

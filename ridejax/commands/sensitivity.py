@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 
-from ._shared import add_units, shown_unit
+from ._shared import add_units, shown_unit, units_phrase
 
 HELP = ("derivatives of absorbed power and peak g with respect to every spring and damper "
         "breakpoint and end slope, ranked by effect; with --terrain ... --speeds ... "
@@ -67,10 +67,6 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true",
                    help="print one JSON object keyed by wheel, curve and breakpoint")
     return p
-
-
-def _in_units(row: dict, units: str) -> tuple[str, float]:
-    return shown_unit(row["unit"], units)
 
 
 def _keyed(rows) -> dict:
@@ -153,15 +149,13 @@ def run(args) -> int:
         mark = "*" if r["peak_may_jump"] else " "
         jumps |= r["peak_may_jump"]
         way = {"both": "+-", "increase": "+", "decrease": "-"}[r["direction"]]
-        unit, k = _in_units(r, args.units)
+        unit, k = shown_unit(r["unit"], args.units)
         print(f"{r['rank']:>4}  {r['name']:<30} {r['value'] * k:>10.5g} {unit:<8} "
               f"{r['d_absorbed_power_w'] / k:>12.4e} {r['d_peak_g'] / k:>12.4e} "
               f"{r['d_smooth_peak_g'] / k:>11.3e} {r['d_peak_g_30hz'] / k:>11.3e} "
               f"{r['typical_change'] * k:>9.4g} {way:<4} {r['effect_w']:>+9.4f} "
               f"{r['effect_g']:>+9.4f}{mark}")
-    which = ("the BCRET cards' (in, in/s, lb/in, lb-s/in)" if args.units == "in"
-             else "the model's (ft, ft/s, lb/ft, lb-s/ft)")
-    print(f"\nUNITS: {which}; VALUE, TYPICAL and the derivatives per UNIT (--units in|ft).")
+    print(f"\nUNITS: {units_phrase(args.units)}; VALUE, TYPICAL and the derivatives per UNIT (--units in|ft).")
     print("WAY: the directions a typical change may go and stay a valid vehicle "
           "(+ only: the value sits on a bound).")
     if jumps:

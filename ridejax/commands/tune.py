@@ -5,7 +5,15 @@ from __future__ import annotations
 import json
 import math
 
-from ._shared import add_force, add_units, guard, shown_unit, terrain_files, vehicle_file
+from ._shared import (
+    add_force,
+    add_units,
+    guard,
+    shown_unit,
+    terrain_files,
+    units_phrase,
+    vehicle_file,
+)
 
 HELP = ("tune spring and/or damper curves for minimum mean absorbed power over terrains "
         "and speeds; write the tuned classic vehicle file")
@@ -117,7 +125,5 @@ def table_lines(changes: list[dict], written: list[float], units: str) -> list[s
     for c, b in zip(changes, written, strict=True):
         unit, k = shown_unit(c["unit"], units)
         lines.append(f"{c['name']:<30} {unit:<8} {c['before'] * k:>12.5g} {b * k:>12.5g}")
-    which = ("the BCRET cards' (in, in/s, lb/in, lb-s/in)" if units == "in"
-             else "the model's (ft, ft/s, lb/ft, lb-s/ft)")
-    lines.append(f"UNITS: {which} (--units in|ft; --json is in the model's)")
+    lines.append(f"UNITS: {units_phrase(units)} (--units in|ft; --json is in the model's)")
     return lines
