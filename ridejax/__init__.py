@@ -62,6 +62,9 @@ from .roughness import random_profile as random_profile
 from .speed_limit import bwheels as bwheels
 from .speed_limit import obstacle_surface as obstacle_surface
 from .speed_limit import speed_limit_surface as speed_limit_surface
+from . import limit_uncertainty as limit_uncertainty
+from .limit_uncertainty import RoughnessLimits as RoughnessLimits
+from .limit_uncertainty import limit_speed_by_roughness as limit_speed_by_roughness
 from . import streaming as streaming
 from .streaming import simulate_metrics as simulate_metrics
 from .xla_options import use_compilation_cache as use_compilation_cache

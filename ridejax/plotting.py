@@ -251,6 +251,60 @@ def plot_ride_limit_vs_rms(surfaces, ax=None, *, labels=None):
     return ax.figure
 
 
+def plot_limit_by_roughness(result, ax=None, *, label: str | None = None, color: str = "C0"):
+    """Limiting speed (mph) against RMS roughness (in) over random courses: mean and band.
+
+    Args:
+        result: a :class:`ridejax.limit_uncertainty.RoughnessLimits`.
+        ax: matplotlib Axes to draw on (default: a new figure's).
+        label: legend label of the mean (default: the vehicle name).
+        color: the colour of this result's line, band and dots.
+
+    Each course's speed is a dot; the level's mean a line through the levels and its
+    interval (``result.method_description()``) a shaded band between them.  A course
+    that never reaches the limit is an open up-triangle at the highest grid speed, one
+    that reaches it below the lowest an open down-triangle at the lowest; a level with
+    such a course has no mean, so the line and band skip it.  Returns the figure.
+    """
+    import numpy as np
+
+    from .speed_limit import BELOW_LOWEST, NOT_REACHED
+
+    plt = _sl_pyplot()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.5, 4.5))
+    label = result.vehicle_name if label is None else label
+    x = np.asarray(result.rms_in, float)
+    v = np.asarray(result.speeds_mph, float)
+    order = np.argsort(x)
+    n = result.realizations
+    xs = np.repeat(x, n).reshape(v.shape)
+    ok = np.isfinite(v)
+    ax.plot(xs[ok], v[ok], ".", color=color, alpha=0.35, ms=4,
+            label=f"one course ({n} per level)")
+    top, low = float(result.grid_speeds_mph.max()), float(result.grid_speeds_mph.min())
+    for which, y, mark, word in ((NOT_REACHED, top, "^", f"not reached by {top:g} mph"),
+                                 (BELOW_LOWEST, low, "v", f"reached below {low:g} mph")):
+        hit = np.array([[s == which for s in row] for row in result.status])
+        if hit.any():
+            ax.plot(xs[hit], np.full(int(hit.sum()), y), mark, color=color, mfc="none",
+                    label=f"course {word}")
+    m = np.asarray(result.mean_mph, float)[order]
+    lo = np.asarray(result.low_mph, float)[order]
+    hi = np.asarray(result.high_mph, float)[order]
+    ax.fill_between(x[order], lo, hi, color=color, alpha=0.25, lw=0,
+                    label=f"interval of the mean ({result.method_description()})")
+    ax.plot(x[order], m, "o-", color=color, ms=4, label=f"{label}: mean")
+    ax.set_xlabel("terrain roughness (in RMS, detrended)")
+    ax.set_ylabel(f"speed at {result.limit_w:g} W absorbed power (mph)")
+    ax.set_title(f"Ride-limiting speed over random courses ({n} per level, seed "
+                 f"{result.seed})", fontsize=10)
+    ax.set_ylim(0.0, 1.08 * top)
+    ax.grid(True, alpha=0.4)
+    ax.legend(fontsize=7)
+    return ax.figure
+
+
 def plot_obstacle_peaks(surface, ax=None):
     """Peak vertical acceleration (g) against speed (mph), one line per obstacle height.
 
@@ -328,7 +382,7 @@ def plot_power_map(surface, ax=None):
 
 
 def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", *,
-                             title: str | None = None, ax=None):
+                             title: str | None = None, ax=None, levels=None):
     """The ``ridejax surface --plot`` figure: every panel there is data for, one file.
 
     Args:
@@ -338,8 +392,11 @@ def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", 
         path: output file; the format follows the suffix (.png, .pdf, .svg).
         title: figure title (default: the vehicle name).
         ax: a sequence of matplotlib Axes, one per panel (limit speeds and power map if
-            there are terrains, obstacle peaks if there are obstacles); default: a new
-            figure with a row of panels.
+            there are terrains, the band over random courses if there are levels,
+            obstacle peaks if there are obstacles); default: a new figure with a row of
+            panels.
+        levels: a :class:`ridejax.limit_uncertainty.RoughnessLimits` (``surface --rms``),
+            drawn by :func:`plot_limit_by_roughness`, or None.
 
     Returns:
         The path written (atomically), or the figure when ``path`` is None.
@@ -347,9 +404,10 @@ def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", 
     plt = _sl_pyplot()
     ters = terrains if isinstance(terrains, (list, tuple)) else (
         [terrains] if terrains is not None else [])
-    panels = (2 if ters else 0) + (1 if obstacles is not None else 0)
+    panels = ((2 if ters else 0) + (1 if levels is not None else 0)
+              + (1 if obstacles is not None else 0))
     if panels == 0:
-        raise ValueError("nothing to plot: give terrain and/or obstacle results")
+        raise ValueError("nothing to plot: give terrain, level and/or obstacle results")
     owned = ax is None
     if owned:
         fig, axes = plt.subplots(1, panels, figsize=(6.0 * panels, 4.8))
@@ -365,9 +423,12 @@ def plot_speed_limit_summary(terrains=None, obstacles=None, path="surface.png", 
         plot_ride_limit_vs_rms(ters, axes[0])
         plot_power_map(ters[0], axes[1])
         k = 2
+    if levels is not None:
+        plot_limit_by_roughness(levels, axes[k])
+        k += 1
     if obstacles is not None:
         plot_obstacle_peaks(obstacles, axes[k])
-    name = (ters[0] if ters else obstacles).vehicle_name
+    name = (ters[0] if ters else levels if levels is not None else obstacles).vehicle_name
     fig.suptitle(title or name, fontsize=11)
     return _finish(fig, path, owned, dpi=120, fmt=None)
 

@@ -19,7 +19,15 @@ peak g over semicircular obstacles of each height and the 2.5 g limit.  A run th
 diverged is marked "diverged" in the grid, named on stderr and not used: the other
 terrains' limiting speeds are still printed (a terrain with a diverged run below its
 crossing is "not determined"), and the exit status is 3.  Ctrl-C stops after the
-running chunk and prints what was finished."""
+running chunk and prints what was finished.
+
+With --rms R1,R2,... (instead of --terrain), the terrains are --realizations seeded random
+courses per RMS level (ridejax.random_profile; each course's seed derived from --seed,
+so a run is reproducible and no two courses share one), all run in one batched call;
+per level it prints how many courses reach the limit, the mean limiting speed and its
+90 % interval (Student t with n-1 degrees of freedom, or --interval bootstrap), the
+spread of one course's speed, and, for a level where some course has no speed in the
+range, no mean but the count of such courses (widen --speeds)."""
 
 
 def add_parser(sub):
@@ -29,6 +37,20 @@ def add_parser(sub):
     p.add_argument("--terrain", action="extend", nargs="+", default=None, metavar="T",
                    help="terrain files, catalog names, folders or globs (repeatable; "
                         "default: the shipped random set, 'random')")
+    p.add_argument("--rms", metavar="R1,R2,...",
+                   help="instead of --terrain: random courses of these RMS roughness levels, "
+                        "inches (mean limiting speed and its interval per level)")
+    p.add_argument("--realizations", metavar="N",
+                   help="random courses per --rms level (default 10; at least 2)")
+    p.add_argument("--seed", metavar="S",
+                   help="seed of the --rms courses, a whole number >= 0 (default 1)")
+    p.add_argument("--interval", choices=("t", "bootstrap"), default=None,
+                   help="the --rms levels' 90 %% interval of the mean: t (Student t, n-1 "
+                        "degrees of freedom; default) or bootstrap (percentile, 10000 "
+                        "resamples)")
+    p.add_argument("--course-points", metavar="N",
+                   help="points of each --rms course at 1 ft (default 401, as the shipped "
+                        "random terrains)")
     p.add_argument("--speeds", default="2:1:40", metavar="START:STEP:STOP",
                    help="speeds, mph, inclusive, or a,b,c (default 2:1:40)")
     p.add_argument("--power-limit", type=float, default=6.0,
@@ -61,7 +83,8 @@ def add_parser(sub):
                    help="print one JSON object (every grid value and limit, with units)")
     p.add_argument("--out", help="also write that JSON to this file")
     p.add_argument("--plot", help="write the figure (.png or .pdf): limit speed vs RMS, "
-                   "the power heat map with the limit contour, peak g vs speed")
+                   "the power heat map with the limit contour (--rms: the mean and its "
+                   "band over the courses), peak g vs speed")
     p.add_argument("--no-progress", action="store_true",
                    help="no estimate or progress bar on stderr (they are shown only when "
                         "stderr is a terminal)")
@@ -122,6 +145,43 @@ def _heights(text):
         raise InputError("finite heights > 0 and <= 120 (inches)", field="--obstacle-heights",
                          value=text)
     return h
+
+
+def _levels(args):
+    """The --rms options checked: ``(levels_in, realizations, seed, method, points)``, or
+    None without --rms (then none of its options may be given)."""
+    from ..errors import InputError
+    from ..limit_uncertainty import _check_levels, _check_seed
+    from ._shared import number
+
+    if args.rms is None:
+        for flag, v in (("--realizations", args.realizations), ("--seed", args.seed),
+                        ("--interval", args.interval), ("--course-points", args.course_points)):
+            if v is not None:
+                raise InputError(f"--rms with {flag} ({flag} sets the random courses)",
+                                 field=flag, value=v)
+        return None
+    for flag, given in (("--terrain", args.terrain), ("--no-terrains", args.no_terrains)):
+        if given:
+            raise InputError("either --rms (random courses) or --terrain / --no-terrains, "
+                             "not both", field=f"--rms and {flag}", value=args.rms)
+    try:
+        levels = [float(x) for x in str(args.rms).split(",") if x.strip()]
+    except ValueError:
+        raise InputError("RMS roughness levels in inches, comma-separated", field="--rms",
+                         value=args.rms) from None
+    levels = _check_levels(levels, field="--rms")
+    n = number(10 if args.realizations is None else args.realizations, "--realizations",
+               "courses per level", low=2, low_ok=True, high=MAX_REALIZATIONS, integer=True)
+    seed = _check_seed(1 if args.seed is None else args.seed, field="--seed")
+    points = number(401 if args.course_points is None else args.course_points,
+                    "--course-points", "points per course", low=8, low_ok=True,
+                    high=1_000_000, integer=True)
+    return levels, n, seed, args.interval or "t", points
+
+
+MAX_REALIZATIONS = 10_000
+"""At most this many --rms courses per level."""
 
 
 def _fmt(x, width=8, digits=2):
@@ -231,7 +291,8 @@ def run(args) -> int:
     number(args.chunk_size, "--chunk-size", "runs per compiled call", low=1, low_ok=True,
            integer=True)
     number(args.dt, "--dt", "a step (s)")
-    specs = [] if args.no_terrains else (args.terrain or ["random"])
+    rms = _levels(args)
+    specs = [] if args.no_terrains or rms is not None else (args.terrain or ["random"])
     guard(args, {"--out": args.out, "--plot": args.plot},
           [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))])
     vehicle = load_vehicle(args.vehicle)
@@ -242,10 +303,17 @@ def run(args) -> int:
                if args.obstacle_speeds else speeds)
     if args.no_terrains and heights is None:
         raise InputError("--obstacle-heights with --no-terrains", field="--no-terrains")
-    terrains = None if args.no_terrains else resolve_terrains(args.terrain or ["random"], vehicle)
+    terrains = (None if args.no_terrains or rms is not None
+                else resolve_terrains(args.terrain or ["random"], vehicle))
     for t in terrains or []:
         for v in (speeds.min(), speeds.max()):
             run_steps(vehicle, t, float(v), dt, "--speeds", where=t.name or t.label)
+    if rms is not None:
+        from ..roughness import random_profile
+
+        course = random_profile(float(rms[0][0]), seed=0, n_points=rms[4])  # all this long
+        for v in (speeds.min(), speeds.max()):
+            run_steps(vehicle, course, float(v), dt, "--speeds", where="the random courses")
     if heights is not None:
         from ..speed_limit import obstacle_terrain
 
@@ -266,18 +334,26 @@ def run(args) -> int:
     common = dict(refine=not args.no_refine, xtol_mph=args.xtol, dt=dt,
                   chunk_size=args.chunk_size, memory_mb=args.memory_mb, progress=progress)
 
-    ter = obs = None
+    ter = obs = lev = None
     try:
         if terrains is not None:
             ter = speed_limit_surface(vehicle, terrains, speeds, limit_w=args.power_limit,
                                       **common)
+        if rms is not None:
+            from ..limit_uncertainty import limit_speed_by_roughness
+
+            phase.update(what="random course", stage="setup")
+            levels, n, seed, method, points = rms
+            lev = limit_speed_by_roughness(vehicle, levels, speeds, realizations=n, seed=seed,
+                                           limit_w=args.power_limit, method=method,
+                                           n_points=points, **common)
         if heights is not None:
             phase.update(what="obstacle", stage="setup")
             obs = obstacle_surface(vehicle, heights, ospeeds, limit_g=args.limit_g,
                                    lowpass=args.lowpass, **common)
     except SweepInterrupted as e:
         g = e.partial
-        metric = ("absorbed_power_w" if phase["what"] == "terrain"
+        metric = ("absorbed_power_w" if phase["what"] != "obstacle"
                   else ("peak_g_30hz" if args.lowpass else "peak_g"))
         vals = np.asarray(g.values.get(metric, np.full((len(g.names), g.speeds_mph.size),
                                                        np.nan)))
@@ -295,7 +371,7 @@ def run(args) -> int:
                            for row in vals],
             }, indent=2))
         else:
-            col_sub = ([f"{x:.2f}IN" for x in g.rms_in] if phase["what"] == "terrain"
+            col_sub = ([f"{x:.2f}IN" for x in g.rms_in] if phase["what"] != "obstacle"
                        else ["" for _ in g.names])
             print(_grid_table(g, metric, "INTERRUPTED: the runs finished so far", g.names,
                               col_sub))
@@ -319,13 +395,15 @@ def run(args) -> int:
     # Diverged runs were left out of the limiting speeds (speed_limit marks the rows
     # they make uncertain); everything is printed and written, then they are named and
     # the status is 3, so a script cannot mistake the result for a clean one.
-    failed = [f for s in (ter, obs) if s is not None for f in _failures(s)]
+    failed = [f for s in (ter, None if lev is None else lev.surface, obs) if s is not None
+              for f in _failures(s)]
 
     out = {
         "vehicle": vehicle.name,
         "units": {"speed": "mph", "absorbed_power": "W", "peak": "g", "rms": "g",
                   "roughness": "in RMS (detrended)", "height": "in", "time": "s"},
         "terrains": ter.to_json() if ter is not None else None,
+        "roughness_levels": lev.to_json() if lev is not None else None,
         "obstacles": obs.to_json() if obs is not None else None,
         "wall_s": time.perf_counter() - t0,
     }
@@ -334,7 +412,7 @@ def run(args) -> int:
     if args.plot:
         from ..plotting import plot_speed_limit_summary
 
-        plot_speed_limit_summary(ter, obs, args.plot)
+        plot_speed_limit_summary(ter, obs, args.plot, levels=lev)
     if args.json:
         print(json.dumps(out, indent=2))
         return _report_failures(failed)
@@ -351,6 +429,11 @@ def run(args) -> int:
         print()
         print(_limit_table(ter, "W", "TERRAIN"))
         print(_batch_note(ter))
+    if lev is not None:
+        print()
+        print(lev.table())
+        print("  (every course's seed, speed and grid values: --json or --out)")
+        print(_batch_note(lev.surface))
     if obs is not None:
         g = obs.grid
         which = "30 HZ LOW-PASSED PEAK" if args.lowpass else "PEAK"
