@@ -62,6 +62,7 @@ __all__ = [
     "METHODS",
     "student_t_quantile",
     "mean_interval",
+    "interval_coverage",
     "course_seed",
     "random_courses",
     "RoughnessLimits",
@@ -77,6 +78,7 @@ METHODS = ("t", "bootstrap")
 _BOOTSTRAP_KEY = (0,)
 _SEED_BITS = 53
 _BISECTIONS = 80
+_PAD = 64
 """Halvings of (0, 1) for the t quantile: 2**-80 is below the float64 spacing there."""
 
 
@@ -120,21 +122,27 @@ def student_t_quantile(prob, dof) -> np.ndarray:
     if not np.all(nu > 0):  # NaN fails too
         raise InputError("degrees of freedom > 0", field="dof", value=nu.tolist())
     p, nu = np.broadcast_arrays(p, nu)
+    shape = p.shape
+    # Flat and padded to a multiple of _PAD: one compiled betainc serves every small call.
+    k = p.size
+    size = -(-max(k, 1) // _PAD) * _PAD
+    p = np.concatenate([p.ravel(), np.full(size - k, 0.75)])
+    nu = np.concatenate([nu.ravel(), np.ones(size - k)])
     upper = np.where(p >= 0.5, p, 1.0 - p)
     target = 2.0 * upper - 1.0  # I_y(1/2, nu/2) for the upper-tail t
     finite = np.isfinite(nu)
-    nu_f = np.where(finite, nu, 1.0)
-    lo, hi = np.zeros(p.shape), np.ones(p.shape)
+    half_nu = jnp.asarray(0.5 * np.where(finite, nu, 1.0))
+    lo, hi = np.zeros(size), np.ones(size)
     for _ in range(_BISECTIONS):
         mid = 0.5 * (lo + hi)
-        below = np.asarray(betainc(0.5, jnp.asarray(0.5 * nu_f), jnp.asarray(mid))) < target
+        below = np.asarray(betainc(0.5, half_nu, jnp.asarray(mid))) < target
         lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
     y = 0.5 * (lo + hi)
     with np.errstate(divide="ignore"):
-        t = np.sqrt(nu_f * y / (1.0 - y))
+        t = np.sqrt(np.where(finite, nu, 1.0) * y / (1.0 - y))
     t = np.where(finite, t, np.asarray(ndtri(jnp.asarray(upper))))
     t = np.where(target == 0.0, 0.0, t)
-    return np.where(p >= 0.5, t, -t)
+    return np.where(p >= 0.5, t, -t)[:k].reshape(shape)
 
 
 # -- the interval of the mean -------------------------------------------------------------
@@ -203,6 +211,54 @@ def mean_interval(speeds_mph, *, confidence: float = CONFIDENCE, method: str = "
         means = row[rng.integers(0, n, size=(int(resamples), n))].mean(axis=1)
         low[i], high[i] = np.quantile(means, [0.5 - 0.5 * c, 0.5 + 0.5 * c])
     return mean, low.reshape(mean.shape), high.reshape(mean.shape)
+
+
+def interval_coverage(population_mph, n: int, *, draws: int = 2000,
+                      confidence: float = CONFIDENCE, method: str = "t",
+                      replace: bool = True, resamples: int = 2000,
+                      rng: np.random.Generator | None = None) -> dict:
+    """How often the interval from ``n`` courses covers the mean of a population of courses.
+
+    The check of the interval procedure given the courses: the population's mean is the
+    "truth"; ``draws`` times, ``n`` of its speeds are drawn and :func:`mean_interval`
+    computed from them; the result is the fraction of intervals that hold the truth.
+    ``replace=True`` draws with replacement, i.i.d. from the population's empirical
+    distribution, whose mean is the truth exactly (so the nominal confidence is what a
+    correct procedure gives, up to the distribution's shape); ``replace=False`` draws
+    ``n`` distinct courses, for which any interval that ignores the finite population is
+    conservative (the mean's spread is smaller by ``sqrt((M - n) / (M - 1))``).
+
+    Args:
+        population_mph: ``(M,)`` limiting speeds of ``M`` courses of one level, mph.
+        n: courses per drawn sample (>= 2; ``<= M`` without replacement).
+        draws: samples drawn.
+        confidence, method, resamples: as :func:`mean_interval`.
+        replace: draw with replacement (default) or without.
+        rng: the generator (default ``numpy.random.default_rng(0)``).
+
+    Returns:
+        ``{"truth_mph", "covered", "stderr", "draws", "n", "mean_width_mph", "replace",
+        "method", "confidence"}``: ``covered`` the fraction, ``stderr`` its binomial
+        standard error ``sqrt(f (1 - f) / draws)``, ``mean_width_mph`` the mean width of
+        the intervals.
+    """
+    pop = np.asarray(population_mph, float).ravel()
+    n = _check_realizations(n, "n")
+    if not replace and n > pop.size:
+        raise InputError(f"at most the population's {pop.size} courses without replacement",
+                         field="n", value=n)
+    rng = np.random.default_rng(0) if rng is None else rng
+    if replace:
+        idx = rng.integers(0, pop.size, size=(int(draws), n))
+    else:
+        idx = np.argsort(rng.random((int(draws), pop.size)), axis=1)[:, :n]
+    truth = float(pop.mean())
+    _, low, high = mean_interval(pop[idx], confidence=confidence, method=method,
+                                 resamples=resamples, rng=rng)
+    f = float(np.mean((low <= truth) & (truth <= high)))
+    return {"truth_mph": truth, "covered": f, "stderr": math.sqrt(f * (1 - f) / int(draws)),
+            "draws": int(draws), "n": n, "mean_width_mph": float(np.mean(high - low)),
+            "replace": bool(replace), "method": method, "confidence": float(confidence)}
 
 
 # -- the courses ------------------------------------------------------------------------------

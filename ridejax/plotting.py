@@ -294,6 +294,8 @@ def plot_limit_by_roughness(result, ax=None, *, label: str | None = None, color:
     hi = np.asarray(result.high_mph, float)[order]
     ax.fill_between(x[order], lo, hi, color=color, alpha=0.25, lw=0,
                     label=f"interval of the mean ({result.method_description()})")
+    ax.errorbar(x[order], m, yerr=[m - lo, hi - m], fmt="none", ecolor=color, capsize=4,
+                lw=1)  # the band between levels, the bar at each (one level: no band)
     ax.plot(x[order], m, "o-", color=color, ms=4, label=f"{label}: mean")
     ax.set_xlabel("terrain roughness (in RMS, detrended)")
     ax.set_ylabel(f"speed at {result.limit_w:g} W absorbed power (mph)")
