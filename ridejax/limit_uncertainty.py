@@ -29,7 +29,8 @@ level's courses do not depend on which other levels or how many realizations wer
 (the first 10 of 200 are the 10); levels closer than 1e-6 in are refused as one level,
 and every course of a run has its own seed (checked), so two levels never share a course
 (``random_profile`` with one seed at two RMS levels would give one shape, scaled).  The
-bootstrap's resamples draw from ``default_rng(SeedSequence(seed, spawn_key=(0,)))``.
+bootstrap's resamples draw from one ``default_rng(SeedSequence(seed, spawn_key=(0,)))``
+for the run, the levels with a mean in order.
 
 **A course with no speed.**  A course that stays below the limit up to the highest
 speed of the grid ("not reached"), reaches it below the lowest, or has a diverged run

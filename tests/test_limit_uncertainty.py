@@ -291,20 +291,33 @@ def test_bad_arguments_are_input_errors_naming_the_field(jeep, kw, field):
 # -- the command line -------------------------------------------------------------------------
 
 
-def test_cli_json_and_out_are_the_python_result(result, tmp_path, capsys):
+def test_cli_json_and_out_are_the_python_result_with_the_bootstrap(result, tmp_path, capsys):
+    """The command's courses and speeds are the Python result's; its --interval bootstrap
+    is mean_interval's bootstrap drawing from the generator the module documents."""
     from ridejax.cli import main
 
     out, png = tmp_path / "lev.json", tmp_path / "lev.png"
-    assert main(CLI + ["--json", "--out", str(out), "--plot", str(png)]) == 0
+    assert main(CLI + ["--interval", "bootstrap", "--json", "--out", str(out), "--plot",
+                       str(png)]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert json.loads(out.read_text()) == printed and png.stat().st_size > 1000
     lev = printed["roughness_levels"]
-    assert printed["terrains"] is None
-    want = result.to_json(grid=False)
-    for a, b in zip(lev["levels"], want["levels"], strict=True):
-        for k in ("mean_speed_mph", "interval_low_mph", "interval_high_mph"):
-            assert (a[k] is None and b[k] is None) or a[k] == pytest.approx(b[k], rel=1e-12)
+    assert printed["terrains"] is None and lev["method"] == "bootstrap"
+    assert lev["method_description"] == "percentile bootstrap, 90 %, 10000 resamples"
+    rng = np.random.default_rng(np.random.SeedSequence(SEED, spawn_key=(0,)))
+    for i, (a, b) in enumerate(zip(lev["levels"], result.to_json(grid=False)["levels"],
+                                   strict=True)):
         assert [c["seed"] for c in a["courses"]] == [c["seed"] for c in b["courses"]]
+        va, vb = ([math.nan if c["limit_speed_mph"] is None else c["limit_speed_mph"]
+                   for c in x["courses"]] for x in (a, b))
+        assert np.allclose(va, vb, rtol=1e-12, atol=0, equal_nan=True)
+        if b["mean_speed_mph"] is None:
+            assert a["mean_speed_mph"] is None and a["interval_low_mph"] is None
+            continue
+        m, lo, hi = mean_interval(result.speeds_mph[i], method="bootstrap", rng=rng)
+        assert a["mean_speed_mph"] == pytest.approx(b["mean_speed_mph"], rel=1e-12)
+        assert (a["interval_low_mph"], a["interval_high_mph"]) == pytest.approx(
+            (float(lo), float(hi)), rel=1e-12)
     # The output rule: an existing --out is refused (before any run) without --force.
     assert main(CLI + ["--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err

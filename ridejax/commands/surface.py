@@ -133,14 +133,20 @@ def _is_folder(s: str) -> bool:
     return p.is_dir() or (not p.exists() and (catalog_dir() / s).is_dir())
 
 
-def _heights(text):
+def _comma_floats(text, option: str, expected: str) -> list[float]:
+    """``"a,b,c"`` as floats, else an InputError naming ``option`` (``expected``)."""
     from ..errors import InputError
 
     try:
-        h = [float(x) for x in str(text).split(",") if x.strip()]
+        return [float(x) for x in str(text).split(",") if x.strip()]
     except ValueError:
-        raise InputError("heights in inches, comma-separated", field="--obstacle-heights",
-                         value=text) from None
+        raise InputError(expected, field=option, value=text) from None
+
+
+def _heights(text):
+    from ..errors import InputError
+
+    h = _comma_floats(text, "--obstacle-heights", "heights in inches, comma-separated")
     if not h or any(not (0 < x <= 120) for x in h):
         raise InputError("finite heights > 0 and <= 120 (inches)", field="--obstacle-heights",
                          value=text)
@@ -165,12 +171,8 @@ def _levels(args):
         if given:
             raise InputError("either --rms (random courses) or --terrain / --no-terrains, "
                              "not both", field=f"--rms and {flag}", value=args.rms)
-    try:
-        levels = [float(x) for x in str(args.rms).split(",") if x.strip()]
-    except ValueError:
-        raise InputError("RMS roughness levels in inches, comma-separated", field="--rms",
-                         value=args.rms) from None
-    levels = _check_levels(levels, field="--rms")
+    levels = _check_levels(_comma_floats(args.rms, "--rms", "RMS roughness levels in "
+                                         "inches, comma-separated"), field="--rms")
     n = number(10 if args.realizations is None else args.realizations, "--realizations",
                "courses per level", low=2, low_ok=True, high=MAX_REALIZATIONS, integer=True)
     seed = _check_seed(1 if args.seed is None else args.seed, field="--seed")
