@@ -1,12 +1,12 @@
 """A ride-limiting speed with its uncertainty: many random courses per roughness level.
 
 A measured course is one realization of a roughness level: two courses of the same RMS
-roughness ride differently (on the shipped 401-ft profiles the jeep's 6 W speed moves by
-several mph from one seed to the next).  :func:`limit_speed_by_roughness` makes ``N``
-seeded random courses per RMS level (:func:`ridejax.roughness.random_profile`), finds
-every course's 6 W speed in one batched, compiled computation
-(:func:`ridejax.speed_limit.speed_limit_surface`, refinement included), and gives per
-level the mean limiting speed and an interval for it.
+roughness ride differently (over 200 courses of 401 ft at 4 in RMS, the Appendix I jeep's
+6 W speed runs from 15 to 35 mph, standard deviation 4.1 mph: the README's study).
+:func:`limit_speed_by_roughness` makes ``N`` seeded random courses per RMS level
+(:func:`ridejax.roughness.random_profile`), finds every course's 6 W speed in one
+batched, compiled computation (:func:`ridejax.speed_limit.speed_limit_surface`,
+refinement included), and gives per level the mean limiting speed and an interval for it.
 
 **The interval** (default ``method="t"``) is the Student t confidence interval of the
 level's *mean* limiting speed, the mean over every course a level's spectrum could
@@ -26,7 +26,7 @@ means), seeded from ``seed``.  How often each covers the mean is measured by
 (``numpy.random``; a 53-bit integer, exact in any JSON reader), passed to
 :func:`~ridejax.roughness.random_profile`.  So a run is reproducible from ``seed``; a
 level's courses do not depend on which other levels or how many realizations were asked
-(the first 10 of 200 are the 10); levels closer than 1e-6 in are refused as one level,
+(the first 10 of 200 are the 10); two levels that round to the same 1e-6 in are refused,
 and every course of a run has its own seed (checked), so two levels never share a course
 (``random_profile`` with one seed at two RMS levels would give one shape, scaled).  The
 bootstrap's resamples draw from one ``default_rng(SeedSequence(seed, spawn_key=(0,)))``
@@ -79,8 +79,9 @@ METHODS = ("t", "bootstrap")
 _BOOTSTRAP_KEY = (0,)
 _SEED_BITS = 53
 _BISECTIONS = 80
+"""Halvings of (0, 1) for the t quantile: ``y`` to 2**-80 = 8e-25 (absolute)."""
 _PAD = 64
-"""Halvings of (0, 1) for the t quantile: 2**-80 is below the float64 spacing there."""
+"""The t quantile evaluates in blocks of this many (one compile for every small call)."""
 
 
 # -- the Student t quantile ---------------------------------------------------------------
@@ -124,7 +125,7 @@ def student_t_quantile(prob, dof) -> np.ndarray:
         raise InputError("degrees of freedom > 0", field="dof", value=nu.tolist())
     p, nu = np.broadcast_arrays(p, nu)
     shape = p.shape
-    # Flat and padded to a multiple of _PAD: one compiled betainc serves every small call.
+    # Flat, padded to a multiple of _PAD: one compiled betainc serves every small call.
     k = p.size
     size = -(-max(k, 1) // _PAD) * _PAD
     p = np.concatenate([p.ravel(), np.full(size - k, 0.75)])
@@ -482,7 +483,7 @@ class RoughnessLimits:
             lines.append(f"{head}    no mean or interval: {bound}{self._missing(i)}")
         if not np.all(np.isfinite(self.mean_mph)):
             lines.append("  (a level with a course that has no limiting speed has no mean: "
-                         "leaving the course out would bias the mean; widen the speeds)")
+                         "leaving the course out\n   would bias the mean; widen the speeds)")
         return "\n".join(lines)
 
     def to_json(self, *, grid: bool = True) -> dict:
