@@ -78,9 +78,23 @@ def test_adjoint_all_outputs(semicircle_run):
 
 
 def test_unsupported_vehicle_falls_back():
+    """A vehicle the adjoint does not cover traces to exactly ``checkpoint=True``'s program.
+
+    Under a trace, where ``checkpoint`` takes effect (an eager call runs the block kernels
+    whatever ``checkpoint`` says, so comparing eager runs would not reach the fallback).
+    The forward's jaxpr already holds the choice (``checkpoint=True`` wraps each step in
+    JAX's ``checkpoint``; the adjoint is a ``custom_vjp``): equal jaxprs are the same
+    program, hence the same numbers and gradients, without compiling either.
+    """
     veh = tracked6()
     assert not supported(veh)
     road = make_road(veh, load_terrain("ROUND6"))
-    a = simulate(veh, road, 10.0 * MPH, n_steps=50, checkpoint="adjoint")
-    b = simulate(veh, road, 10.0 * MPH, n_steps=50, checkpoint=True)
-    np.testing.assert_array_equal(np.asarray(a.driver_accel), np.asarray(b.driver_accel))
+
+    def program(checkpoint):
+        def f(v):
+            return objectives.absorbed_power_w(
+                simulate(v, road, 10.0 * MPH, n_steps=50, checkpoint=checkpoint))
+        return str(jax.make_jaxpr(f)(veh))
+
+    assert program("adjoint") == program(True)
+    assert program("adjoint") != program(False)  # the comparison can tell programs apart
