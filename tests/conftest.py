@@ -3,11 +3,13 @@
 Memory: a module's compiled programs are released when it ends (``jax.clear_caches``),
 so a test process holds one module's programs, not the whole suite's (it grew to 6 GB).
 What a later module compiles again comes from a compilation cache on disk that lives for
-the session (one folder per pytest process), so the release costs a load, not a compile.
+the session (one folder, shared by pytest-xdist's workers), so the release costs a load,
+not a compile, and a program that both workers need is compiled once.
 """
 
 import ctypes
 import gc
+import os
 
 import jax
 import pytest
@@ -18,7 +20,15 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 
 @pytest.fixture(scope="session", autouse=True)
 def _session_compilation_cache(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("jax-cache")
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # One folder for the session's workers (their base folders share a parent): a
+        # program one worker compiled, the other loads.  JAX writes an entry once and a
+        # reader that meets a half-written one warns and compiles (never a wrong program:
+        # the entries are compressed and checked on reading).
+        folder = tmp_path_factory.getbasetemp().parent / "jax-cache"
+        folder.mkdir(exist_ok=True)
+    else:
+        folder = tmp_path_factory.mktemp("jax-cache")
     before = {k: getattr(jax.config, k) for k in (
         "jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs")}
     jax.config.update("jax_compilation_cache_dir", str(folder))

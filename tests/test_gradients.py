@@ -105,23 +105,28 @@ def test_grad_matches_central_difference_of_smoothed_model(jeep_space):
     p0 = space.vector(veh)
     jac = np.asarray(jax.jit(jax.jacrev(f))(p0))  # (2, 28): power, smooth peak
 
+    # The finite differences evaluate ``f`` eagerly, perturbed vehicle by perturbed
+    # vehicle: the same function (an eager run is the traced run's steps, by blocks of
+    # one compiled kernel, from the same static solve), so the differences check the
+    # traced gradient, and no second program of the whole run is compiled for them.
+    def f_eager(p):
+        return np.asarray(f(jnp.asarray(p)))
+
     # This run exercises every kind of kink (the premise of the check).
-    tr = jax.jit(lambda p: simulate(space.apply(veh, p), road, speed, n_steps=n,
-                                    smoothing=DEFAULT_SMOOTHING))(p0)
-    d, dd = jax.vmap(lambda q, v: suspension_deflections(q, v, veh))(tr.q, tr.v)
+    tr = simulate(space.apply(veh, p0), road, speed, n_steps=n, smoothing=DEFAULT_SMOOTHING)
+    d, dd = jax.jit(jax.vmap(lambda q, v: suspension_deflections(q, v, veh)))(tr.q, tr.v)
     assert np.max(d) > 10.0 * INCH                       # jounce stop
     assert np.min(dd) < -34.8 * INCH and np.max(dd) > 14.4 * INCH  # outer damper knots
     assert np.min(tr.road - tr.q[:, 2:4]) < 0.0          # tire lift-off
 
     typ = space.typical_change(veh)
-    fb = jax.jit(jax.vmap(f))
     fds = []
     for mult in (1.0, 2.0):
         h = 1e-4 * mult * typ
-        plus = fb(p0[None, :] + jnp.diag(h))
-        minus = fb(p0[None, :] - jnp.diag(h))
-        fds.append(np.asarray((plus - minus) / (2.0 * h[:, None])).T)  # (2, 28)
-    f0 = np.asarray(f(p0))
+        e = np.diag(h)
+        fds.append(np.stack([(f_eager(p0 + e[j]) - f_eager(p0 - e[j])) / (2.0 * h[j])
+                             for j in range(h.size)], axis=1))  # (2, 28)
+    f0 = f_eager(p0)
     for k, what in enumerate(("absorbed power", "smooth peak")):
         _compare(jac[k], fds[0][k], f0[k], typ, REL, f"{what}: grad vs FD(h)")
         _compare(fds[1][k], fds[0][k], f0[k], typ, REL, f"{what}: FD(2h) vs FD(h)")

@@ -61,12 +61,12 @@ def test_each_batch_element_equals_the_run_alone(grid):
         road = make_road(VEH, t)
         for j, v in enumerate(SPEEDS):
             speed = jnp.asarray(v * MPH)
-            # Alone, unpadded road, not vmapped, with the batch's n_steps (one compile
-            # for all six) ...
-            runs = [_single(VEH, road, speed, n_steps=grid.n_steps)]
+            # Alone, as a user calls it (eagerly: the block kernel, the step count a
+            # runtime value), with the batch's n_steps ...
+            runs = [simulate(VEH, road, speed, n_steps=grid.n_steps)]
             # ... and, for two of them, with the run's own minimal n_steps.
             if (i, j) in ((0, 2), (1, 0)):
-                runs.append(_single(VEH, road, speed, n_steps=steps_for(VEH, road, speed)))
+                runs.append(simulate(VEH, road, speed))
             for alone in runs:
                 m = sw.ride_metrics(alone)
                 for k in sw.METRICS:
