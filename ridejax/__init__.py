@@ -65,6 +65,9 @@ from .speed_limit import speed_limit_surface as speed_limit_surface
 from . import limit_uncertainty as limit_uncertainty
 from .limit_uncertainty import RoughnessLimits as RoughnessLimits
 from .limit_uncertainty import limit_speed_by_roughness as limit_speed_by_roughness
+from . import speed_tune as speed_tune
+from .speed_tune import SpeedTuneResult as SpeedTuneResult
+from .speed_tune import tune_for_speed as tune_for_speed
 from . import streaming as streaming
 from .streaming import simulate_metrics as simulate_metrics
 from .xla_options import use_compilation_cache as use_compilation_cache

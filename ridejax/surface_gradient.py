@@ -51,14 +51,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import objectives
 from .design import DesignSpace
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
 from .integrate import make_road, simulate, steps_for
 from .speed_limit import (
+    PEAK_LIMIT_G,
     POWER_LIMIT_W,
     REACHED,
+    LimitSurface,
     absorbed_power_continuous_w,
+    obstacle_surface,
+    obstacle_terrain,
     speed_limit_surface,
 )
 from .sweep import stack_roads
@@ -66,7 +71,8 @@ from .terrain import Terrain
 from .units import MPH
 from .vehicle import Vehicle
 
-__all__ = ["SurfaceGradient", "limit_speed_gradients", "DEFAULT_SPEED_STEP"]
+__all__ = ["SurfaceGradient", "limit_speed_gradients", "obstacle_speed_gradients",
+           "DEFAULT_SPEED_STEP"]
 
 DEFAULT_SPEED_STEP = 2e-3
 """Relative half-width of the secant for ``dP/dv`` (as
@@ -91,8 +97,13 @@ class SurfaceGradient:
         dP_dv: ``(R,)`` the absorbed power's slope in speed at ``v*``, W per mph.
         space: the design variables (names, units).
         typical_change: ``(n,)`` :meth:`DesignSpace.typical_change`.
-        limit_w: the limit, W.  speeds_mph: the grid.  smoothing: the model.
+        limit_w: the limit, W (for ``metric="peak_g"``: g).  speeds_mph: the grid.
+        smoothing: the model.
         speed_step: relative half-width of the ``dP/dv`` secant.
+        metric: ``"absorbed_power_w"`` (:func:`limit_speed_gradients`: ``dP_dp`` in W per
+            unit, ``dP_dv`` in W per mph) or ``"peak_g"``
+            (:func:`obstacle_speed_gradients`: the true peak's, g per unit and g per mph).
+        heights_in: ``(R,)`` obstacle heights, in (``metric="peak_g"``), else None.
     """
 
     vehicle_name: str
@@ -109,6 +120,8 @@ class SurfaceGradient:
     speeds_mph: np.ndarray
     smoothing: Smoothing
     speed_step: float
+    metric: str = "absorbed_power_w"
+    heights_in: np.ndarray | None = None
 
     @property
     def effect_mph(self) -> np.ndarray:
@@ -120,57 +133,149 @@ class SurfaceGradient:
             x = float(x)
             return x if math.isfinite(x) else None
 
+        peak = self.metric == "peak_g"
+        slope_key, part_key = (("dP_dv_g_per_mph", "d_peak_g") if peak
+                               else ("dP_dv_w_per_mph", "d_absorbed_power_w"))
         courses = []
         for i, name in enumerate(self.names):
             row = {"name": name, "label": self.labels[i], "status": self.status[i],
                    "limit_speed_mph": num(self.speed_mph[i])}
+            if self.heights_in is not None:
+                row["height_in"] = float(self.heights_in[i])
             if self.status[i] == REACHED and math.isfinite(float(self.speed_mph[i])):
-                row["dP_dv_w_per_mph"] = num(self.dP_dv[i])
+                row[slope_key] = num(self.dP_dv[i])
                 row["d_limit_speed_mph"] = {
                     v.name: {"unit": v.unit, "d_limit_speed_mph": num(self.dv_dp[i, j]),
-                             "d_absorbed_power_w": num(self.dP_dp[i, j]),
+                             part_key: num(self.dP_dp[i, j]),
                              "effect_mph": num(self.effect_mph[i, j])}
                     for j, v in enumerate(self.space.variables)}
             else:
                 row["d_limit_speed_mph"] = None
             courses.append(row)
+        what, sym, unit = (("the driver's true peak g", "A", "g") if peak
+                           else ("the absorbed power", "P", "W"))
         return {
-            "vehicle": self.vehicle_name, "limit_w": self.limit_w,
+            "vehicle": self.vehicle_name, "metric": self.metric,
+            ("limit_g" if peak else "limit_w"): self.limit_w,
             "speeds_mph": [float(v) for v in self.speeds_mph],
             "smoothing": dataclasses.asdict(self.smoothing),
-            "derivative": "d_limit_speed_mph: derivative of the course's limiting speed "
-                          "(where the absorbed power reaches limit_w) with respect to the "
-                          "parameter, mph per unit of the parameter (units as in the "
-                          "classic file), by the implicit-function rule -(dP/dp)/(dP/dv) "
-                          "at the solved speed; d_absorbed_power_w is dP/dp there (W per "
-                          "unit); effect_mph = d_limit_speed_mph x the parameter's typical "
-                          "change",
+            "derivative": f"d_limit_speed_mph: derivative of the course's limiting speed "
+                          f"(where {what} reaches the limit) with respect to the "
+                          f"parameter, mph per unit of the parameter (units as in the "
+                          f"classic file), by the implicit-function rule "
+                          f"-(d{sym}/dp)/(d{sym}/dv) at the solved speed; {part_key} is "
+                          f"d{sym}/dp there ({unit} per unit); effect_mph = "
+                          f"d_limit_speed_mph x the parameter's typical change",
             "typical_change": {v.name: float(t) for v, t in
                                zip(self.space.variables, self.typical_change, strict=True)},
             "courses": courses,
         }
 
 
-def _power(veh, road, speed, n_steps, dt, smoothing):
+def _figure(veh, road, speed, peak, n_steps, dt, smoothing):
+    """The figure a crossing is of: the driver's true peak g where ``peak`` (the 2.5 g
+    limit; :func:`ridejax.objectives.peak_g`, its gradient the argmax sample's), else the
+    absorbed power made continuous in the run length, W (the 6 W limit)."""
     traj = simulate(veh, road, speed, dt=dt, n_steps=n_steps, smoothing=smoothing,
                     checkpoint=True, save="driver")
-    return absorbed_power_continuous_w(traj)
+    return jnp.where(peak, objectives.peak_g(traj), absorbed_power_continuous_w(traj))
 
 
 # Cached, so that repeated calls with the same space and shapes reuse the kernels.
 @functools.lru_cache(maxsize=16)
 def _grads_fn(space, n_steps, dt, smoothing):
-    def one(p, vehicle, road, speed):
-        return _power(space.apply(vehicle, p), road, speed, n_steps, dt, smoothing)
+    def one(p, vehicle, road, speed, peak):
+        return _figure(space.apply(vehicle, p), road, speed, peak, n_steps, dt, smoothing)
 
-    return jax.jit(jax.vmap(jax.grad(one), in_axes=(None, None, 0, 0)))
+    return jax.jit(jax.vmap(jax.value_and_grad(one), in_axes=(None, None, 0, 0, 0)))
 
 
 @functools.lru_cache(maxsize=16)
 def _values_fn(n_steps, dt, smoothing):
-    return jax.jit(jax.vmap(lambda veh, road, speed: _power(veh, road, speed, n_steps, dt,
-                                                            smoothing),
-                            in_axes=(None, 0, 0)))
+    return jax.jit(jax.vmap(lambda veh, road, speed, peak: _figure(
+        veh, road, speed, peak, n_steps, dt, smoothing), in_axes=(None, 0, 0, 0)))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Crossing:
+    """One row of the implicit-function rule: a road, its solved speed (mph), the lower
+    end of its grid bracket (mph), which figure (``peak``: 2.5 g, else 6 W) and its name."""
+
+    road: object
+    speed_mph: float
+    bracket_lo_mph: float
+    peak: bool
+    name: str
+
+
+def _crossings_of(surf: LimitSurface, vehicle: Vehicle, terrains: Sequence[Terrain],
+                  peak: bool) -> tuple[list, np.ndarray, list[int], list[_Crossing]]:
+    """``(status, speed_mph (R,), rows reached, their crossings)`` of a surface."""
+    cr = surf.crossings
+    status = list(cr.status)
+    speed = np.where([s == REACHED for s in status], np.asarray(cr.speed_mph, float), np.nan)
+    rows = [i for i, s in enumerate(status) if s == REACHED and math.isfinite(speed[i])]
+    out = [_Crossing(make_road(vehicle, terrains[i]), float(speed[i]),
+                     float(cr.bracket_mph[i, 0]), peak, surf.grid.names[i]) for i in rows]
+    return status, speed, rows, out
+
+
+def _implicit_rule(vehicle: Vehicle, space: DesignSpace, rows: Sequence[_Crossing], *,
+                   dt: float, smoothing: Smoothing, speed_step: float,
+                   stable_steps: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(F (k,), dF/dp (k, n), dF/dv (k,) per mph)`` at every row's solved speed.
+
+    Every row in one batch whatever its figure: one vmapped reverse pass
+    (``value_and_grad``) at the solved speeds, one vmapped forward call at
+    ``v* (1 +/- speed_step)`` for the secant.  The step count (static) is the slowest
+    run's, at ``v* (1 - speed_step)``, or with ``stable_steps`` at the lower end of the
+    crossing's grid bracket, which stays put while the crossing stays in its bracket.
+    """
+    v = np.array([r.speed_mph for r in rows])
+    lo = np.array([r.bracket_lo_mph for r in rows]) if stable_steps else v
+    roads = [r.road for r in rows]
+    peak = jnp.asarray([r.peak for r in rows])
+    n_steps = max(steps_for(vehicle, rd, s * (1.0 - speed_step) * MPH, dt)
+                  for rd, s in zip(roads, np.minimum(lo, v), strict=True))
+    f, g = _grads_fn(space, n_steps, dt, smoothing)(
+        space.vector(vehicle), vehicle, stack_roads(roads), jnp.asarray(v * MPH), peak)
+    vs = np.concatenate([v * (1.0 + speed_step), v * (1.0 - speed_step)])
+    fs = np.asarray(_values_fn(n_steps, dt, smoothing)(
+        vehicle, stack_roads(roads + roads), jnp.asarray(vs * MPH),
+        jnp.concatenate([peak, peak])), float)
+    k = len(rows)
+    slope = (fs[:k] - fs[k:]) / (2.0 * speed_step * v)  # figure per mph
+    for j, r in enumerate(rows):
+        if not (math.isfinite(slope[j]) and slope[j] != 0.0):
+            what = "peak g" if r.peak else "absorbed power"
+            raise InputError(f"a crossing where the {what} changes with speed",
+                             field=f"terrain {r.name}", value=float(v[j]))
+    return np.asarray(f, float), np.asarray(g, float), slope
+
+
+def _crossing_gradients(surf: LimitSurface, vehicle: Vehicle, terrains: Sequence[Terrain],
+                        space: DesignSpace, peak: bool, *, smoothing: Smoothing,
+                        speed_step: float, stable_steps: bool):
+    """``(status, speed_mph, dv_dp, dF_dp, dF_dv)`` of a surface's crossings (NaN rows
+    where there is none)."""
+    status, speed, rows, crossings = _crossings_of(surf, vehicle, terrains, peak)
+    n = space.size
+    dv_dp = np.full((len(terrains), n), np.nan)
+    df_dp = np.full((len(terrains), n), np.nan)
+    df_dv = np.full(len(terrains), np.nan)
+    if rows:
+        _, g, slope = _implicit_rule(vehicle, space, crossings, dt=float(surf.grid.dt),
+                                     smoothing=smoothing, speed_step=speed_step,
+                                     stable_steps=stable_steps)
+        df_dp[rows], df_dv[rows] = g, slope
+        dv_dp[rows] = -g / slope[:, None]
+    return status, speed, dv_dp, df_dp, df_dv
+
+
+def _check_step(speed_step: float) -> None:
+    if not 0 < speed_step < 0.1:
+        raise InputError("a relative secant half-width between 0 and 0.1",
+                         field="speed_step", value=speed_step)
 
 
 def limit_speed_gradients(
@@ -185,6 +290,7 @@ def limit_speed_gradients(
     speed_step: float = DEFAULT_SPEED_STEP,
     xtol_mph: float = 1e-4,
     progress=False,
+    stable_steps: bool = False,
 ) -> SurfaceGradient:
     """Every course's ``limit_w`` speed and its derivative w.r.t. every design variable.
 
@@ -200,6 +306,11 @@ def limit_speed_gradients(
         speed_step: relative half-width of the ``dP/dv`` secant.
         xtol_mph: refinement tolerance of the limiting speeds, mph.
         progress: a progress bar for the surface's sweep.
+        stable_steps: size the gradient's runs (a static step count) from each
+            crossing's grid bracket (its lower grid speed) instead of the crossing
+            itself: the same numbers (the extra samples are masked), and a sequence of
+            calls whose crossings stay in their brackets (an optimizer's iterates,
+            :func:`ridejax.speed_tune.tune_for_speed`) reuses one compiled kernel.
 
     Returns:
         A :class:`SurfaceGradient`.
@@ -211,48 +322,76 @@ def limit_speed_gradients(
     terrains = list(terrains)
     if not terrains:
         raise InputError("at least one course", field="terrain")
-    if not 0 < speed_step < 0.1:
-        raise InputError("a relative secant half-width between 0 and 0.1",
-                         field="speed_step", value=speed_step)
+    _check_step(speed_step)
     if space is None:
         space = DesignSpace.of(vehicle, vary=("spring", "damper"))
     surf = speed_limit_surface(vehicle, terrains, speeds_mph, limit_w=limit_w,
                                smoothing=smoothing, dt=dt, xtol_mph=xtol_mph,
                                progress=progress)
-    cr = surf.crossings
-    dt = float(surf.grid.dt)
-    status = list(cr.status)
-    speed = np.where([s == REACHED for s in status], np.asarray(cr.speed_mph, float), np.nan)
-    rows = [i for i, s in enumerate(status) if s == REACHED and math.isfinite(speed[i])]
-    n = space.size
-    dv_dp = np.full((len(terrains), n), np.nan)
-    dp_dp = np.full((len(terrains), n), np.nan)
-    dp_dv = np.full(len(terrains), np.nan)
-    if rows:
-        roads = [make_road(vehicle, terrains[i]) for i in rows]
-        v = speed[rows]
-        n_steps = max(steps_for(vehicle, r, s * (1.0 - speed_step) * MPH, dt)
-                      for r, s in zip(roads, v, strict=True))
-        batch = stack_roads(roads)
-        p0 = space.vector(vehicle)
-        g = np.asarray(_grads_fn(space, n_steps, dt, smoothing)(
-            p0, vehicle, batch, jnp.asarray(v * MPH)), float)
-        both = stack_roads(roads + roads)
-        vs = np.concatenate([v * (1.0 + speed_step), v * (1.0 - speed_step)])
-        f = np.asarray(_values_fn(n_steps, dt, smoothing)(vehicle, both,
-                                                           jnp.asarray(vs * MPH)), float)
-        k = len(rows)
-        slope = (f[:k] - f[k:]) / (2.0 * speed_step * v)  # W per mph
-        for j, i in enumerate(rows):
-            if not (math.isfinite(slope[j]) and slope[j] != 0.0):
-                raise InputError("a crossing where the absorbed power changes with speed",
-                                 field=f"terrain {surf.grid.names[i]}", value=float(v[j]))
-            dp_dv[i] = slope[j]
-            dp_dp[i] = g[j]
-            dv_dp[i] = -g[j] / slope[j]
+    status, speed, dv_dp, dp_dp, dp_dv = _crossing_gradients(
+        surf, vehicle, terrains, space, False, smoothing=smoothing, speed_step=speed_step,
+        stable_steps=stable_steps)
     return SurfaceGradient(
         vehicle_name=vehicle.name, names=list(surf.grid.names), labels=list(surf.grid.labels),
         status=status, speed_mph=speed, dv_dp=dv_dp, dP_dp=dp_dp, dP_dv=dp_dv, space=space,
         typical_change=space.typical_change(vehicle), limit_w=float(limit_w),
         speeds_mph=np.asarray(surf.grid.speeds_mph, float), smoothing=smoothing,
         speed_step=float(speed_step))
+
+
+def obstacle_speed_gradients(
+    vehicle: Vehicle,
+    heights_in: Sequence[float],
+    speeds_mph,
+    *,
+    limit_g: float = PEAK_LIMIT_G,
+    space: DesignSpace | None = None,
+    smoothing: Smoothing = DEFAULT_SMOOTHING,
+    dt: float | None = None,
+    speed_step: float = DEFAULT_SPEED_STEP,
+    xtol_mph: float = 1e-4,
+    progress=False,
+    stable_steps: bool = False,
+) -> SurfaceGradient:
+    """Every obstacle's ``limit_g`` speed and its derivative w.r.t. every design variable.
+
+    The same rule as :func:`limit_speed_gradients`, on the driver's true peak g over a
+    semicircular obstacle of each height (:func:`ridejax.speed_limit.obstacle_surface`,
+    raw peak): ``dv*/dp = -(dA/dp)/(dA/dv)`` at the solved speed ``v*``, ``A`` the peak of
+    the sampled record (:func:`ridejax.objectives.peak_g`, whose derivative is that of
+    ``|a_k|`` at the argmax sample: exact where that sample is unique, one-sided where
+    another local peak is as high, see :func:`ridejax.objectives.peak_info`), ``dA/dp``
+    by one vmapped reverse pass over the obstacles at their solved speeds and ``dA/dv``
+    by a central secant over ``v* (1 +/- speed_step)``.  The rows' ``dP_dp`` / ``dP_dv``
+    hold the peak's derivatives (g per unit, g per mph); ``metric`` says so.
+
+    Args:
+        vehicle: the vehicle.
+        heights_in: obstacle heights, in (:func:`ridejax.speed_limit.obstacle_terrain`).
+        speeds_mph: increasing grid speeds, mph (the range searched for the limit).
+        limit_g: the peak limit, g (TR 12413: 2.5 g).
+        space, smoothing, dt, speed_step, xtol_mph, progress, stable_steps: as
+            :func:`limit_speed_gradients`.
+
+    Returns:
+        A :class:`SurfaceGradient` (``metric="peak_g"``, ``limit_w`` holding the limit in
+        g), rows in the order of ``heights_in``.
+    """
+    heights = [float(h) for h in heights_in]
+    if not heights:
+        raise InputError("at least one obstacle height (inches)", field="heights_in")
+    _check_step(speed_step)
+    if space is None:
+        space = DesignSpace.of(vehicle, vary=("spring", "damper"))
+    surf = obstacle_surface(vehicle, heights, speeds_mph, limit_g=limit_g,
+                            smoothing=smoothing, dt=dt, xtol_mph=xtol_mph, progress=progress)
+    terrains = [obstacle_terrain(h) for h in heights]
+    status, speed, dv_dp, da_dp, da_dv = _crossing_gradients(
+        surf, vehicle, terrains, space, True, smoothing=smoothing, speed_step=speed_step,
+        stable_steps=stable_steps)
+    return SurfaceGradient(
+        vehicle_name=vehicle.name, names=list(surf.grid.names), labels=list(surf.grid.labels),
+        status=status, speed_mph=speed, dv_dp=dv_dp, dP_dp=da_dp, dP_dv=da_dv, space=space,
+        typical_change=space.typical_change(vehicle), limit_w=float(limit_g),
+        speeds_mph=np.asarray(surf.grid.speeds_mph, float), smoothing=smoothing,
+        speed_step=float(speed_step), metric="peak_g", heights_in=np.asarray(heights))

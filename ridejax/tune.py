@@ -210,6 +210,10 @@ _PER_RUN = {
 }
 _OBJECTIVE_UNITS = {"absorbed_power": "W", "smooth_peak": "g", "smooth_peak_1pct": "g",
                     "rms": "g", "speed_6w": "mph"}
+_SPEED_OBJECTIVES = {"limit_speed_mean": "mean 6 W speed",
+                     "limit_speed_min": "smooth minimum 6 W speed"}
+"""The :mod:`ridejax.speed_tune` objectives (minus a statistic of the 6 W speeds, mph)."""
+
 OBJECTIVES = {
     "absorbed_power": "mean absorbed power over the runs, W",
     "smooth_peak": "mean log-sum-exp smooth peak |acceleration| at the fixed temperature "
@@ -805,6 +809,25 @@ def tune(
         raise InputError("'optax' or 'ipopt'", field="method", value=method)
 
     opt = optimizer if optimizer is not None else optax.adam(learning_rate)
+    return _tune_optax(vehicle, space, bounds, vg_np, typ, p0, steps, opt, name, unit,
+                       progress, callback, info)
+
+
+def _tune_optax(vehicle, space, bounds, vg_np, typ, p0, steps, opt, name, unit, progress,
+                callback, info, accept=None) -> TuneResult:
+    """Projected optax steps on ``z = (p - p0) / typ`` (see the module notes).
+
+    ``accept(p_prev, cand) -> p``: the feasible point taken for a candidate that
+    satisfies the box and chains (default: :meth:`Bounds.restore` where static limits
+    are given, else the candidate itself); it must return a point that satisfies every
+    constraint it stands for, ``p_prev`` (feasible) at worst.
+    """
+    import optax
+
+    if accept is None:
+        def accept(p_prev, cand):
+            return bounds.restore(p_prev, cand) if bounds.static.active else cand
+
     state = opt.init(jnp.zeros_like(jnp.asarray(p0)))
     rows_f, rows_g, rows_p, rows_t = [], [], [], []
     t0 = time.perf_counter()
@@ -831,8 +854,7 @@ def tune(
             z = jnp.asarray((p - p0) / typ)
             updates, state = opt.update(jnp.asarray(g_z), state, z)
             cand = p0 + typ * np.asarray(optax.apply_updates(z, updates), float)
-            cand = bounds.project(cand)
-            p = bounds.restore(p, cand) if bounds.static.active else cand
+            p = accept(p, bounds.project(cand))
     finally:
         bar.close()
     hist = TuneHistory(np.asarray(rows_f), np.asarray(rows_g), np.stack(rows_p),
@@ -845,13 +867,19 @@ def tune(
 
 
 def _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, max_iter, name, unit, progress,
-                callback) -> TuneResult:
+                callback, constraints=None) -> TuneResult:
     """IPOPT on the scaled variables ``z = (p - p0) / typ`` (see the module notes).
 
     The history's first row is the initial design, then one row per IPOPT iteration
     (iteration 0 is IPOPT's start, pushed inside the box): the iterate projected onto
     the box and chains (IPOPT keeps the box; its linear constraints hold to its
     tolerance, ~1e-8), with the objective and gradient evaluated at the iterate itself.
+
+    ``constraints``: more nonlinear constraints ``lower <= c(p)``, as
+    ``(m, c, jac, lower, feasible)``: ``c(p) -> (m,)``, ``jac(p) -> (m, n)`` (per unit
+    of p), ``lower`` ``(m,)`` and ``feasible(p) -> bool``; a recorded iterate that is not
+    feasible is replaced as for the static limits (the feasible point on the way to it
+    from the previous row, or the previous row).
     """
     import casadi as ca
 
@@ -911,6 +939,15 @@ def _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, max_iter, name, unit, pr
         g_parts.append(cons(x))
         lbg += [0.0] * static_m
         ubg += [np.inf] * static_m
+    if constraints is not None:
+        m_c, c_fn, c_jac, c_lower, c_ok = constraints
+        cons_c = _FnCallback("ridejax_constraints", n, m_c,
+                             lambda z: c_fn(p0 + typ * np.asarray(z, float).ravel()),
+                             lambda z: np.asarray(c_jac(p0 + typ * np.asarray(
+                                 z, float).ravel())) * typ[None, :])
+        g_parts.append(cons_c(x))
+        lbg += list(np.asarray(c_lower, float))
+        ubg += [np.inf] * m_c
     ng = sum(int(np.prod(ca.MX(gp).shape)) for gp in g_parts)
     iteration = _iteration_callback(n, ng, record)
     nlp = {"x": x, "f": obj(x)}
@@ -934,7 +971,14 @@ def _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, max_iter, name, unit, pr
     z_final = np.asarray(sol["x"], float).ravel()
     if not rows_p or not np.array_equal(rows_p[-1], bounds.project(p0 + typ * z_final)):
         record(z_final)
-    if bounds.static.active:
+    if constraints is not None:
+        ok = constraints[4]
+        for k, p in enumerate(rows_p):
+            if not (bounds.static_ok(p) and ok(p)):
+                rows_p[k] = rows_p[k - 1] if k else p
+                rows_f[k], g = vg_np(rows_p[k])
+                rows_g[k] = float(np.linalg.norm(g * typ))
+    elif bounds.static.active:
         for k, p in enumerate(rows_p):
             if not bounds.static_ok(p):
                 # An intermediate IPOPT iterate outside a nonlinear limit: record the
@@ -957,6 +1001,8 @@ def _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, max_iter, name, unit, pr
 def _summary(head: str, name: str, unit: str, f0: float, f1: float) -> str:
     if name == "speed_6w":  # the objective is minus the speed
         f0, f1, name = -f0, -f1, "mean 6 W speed"
+    elif name in _SPEED_OBJECTIVES:  # ridejax.speed_tune: minus a 6 W speed statistic
+        f0, f1, name = -f0, -f1, _SPEED_OBJECTIVES[name]
     change = f" ({100.0 * (f1 / f0 - 1.0):+.2f} %)" if f0 else ""
     return f"{head}: {name} {f0:.6g} -> {f1:.6g} {unit}{change}"
 
