@@ -418,11 +418,12 @@ def tune_for_speed(
                     dt=dt, xtol_mph=xtol_mph, speed_step=speed_step, limit_w=limit_w,
                     limit_g=limit_g)
     e0 = prob(p0, validate=True)
-    for name, st in zip(prob.courses, e0.course_status, strict=True):
+    for t, st in zip(prob.courses, e0.course_status, strict=True):
+        name = t.name or t.label or "?"
         if st != REACHED:
             raise InputError(f"a course that reaches {limit_w:g} W inside the speed range "
                              f"{speeds[0]:g}-{speeds[-1]:g} mph at the start (it is {st}; "
-                             "widen the range)", field=f"terrain {name.strip() or '?'}",
+                             "widen the range)", field=f"terrain {name}",
                              value=st)
     if min_obstacle_mph is None:
         for h, st in zip(heights, e0.obstacle_status, strict=True):

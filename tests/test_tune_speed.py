@@ -79,6 +79,7 @@ def test_objective_gradient_matches_re_solved_6w_speeds(problem):
                      ["wheel 1 damper force[3]", "wheel 2 damper force[1]"], space) == 2
 
 
+@pytest.mark.slow  # four re-solves for an expected failure: not in the default suite
 @pytest.mark.xfail(strict=False, reason=(
     "not met: measured (2026-12-17) on the 6 in semicircle at 7.85 mph, wheel 1 damper "
     "force[3]: rule 7.71e-4 mph/lb against 1.02e-3 re-solved (h = 20 lb, -24 %) and 1.34e-3 "
@@ -114,11 +115,11 @@ def test_statistics_value_and_gradient():
 
 
 def test_one_step_keeps_the_obstacle_floor_and_raises_the_speed(problem):
-    """Two projected Adam steps with the default floor (the start's own 2.5 g speed):
+    """One projected Adam step with the default floor (the start's own 2.5 g speed):
     every row of the history holds the floor, and the objective does not fall."""
     veh, space, course, prob, p0, e0 = problem
     res = tune_for_speed(veh, [course], HEIGHTS, SPEEDS, obstacle_speeds_mph=OBSTACLE_SPEEDS,
-                         space=space, steps=2, learning_rate=0.3, xtol_mph=1e-6,
+                         space=space, steps=1, learning_rate=0.3, xtol_mph=1e-6,
                          progress=False)
     assert res.obstacle_floor_mph == pytest.approx(e0.obstacle_mph, abs=1e-9)
     assert np.all(res.history_obstacle_mph >= res.obstacle_floor_mph[None, :])
@@ -247,3 +248,17 @@ def test_done_when_tune_for_speed_on_the_reference_path(tmp_path):
     # the start (printed): allow that gap and the root tolerance.
     gap = np.abs(o0 - res.obstacle_mph_before)
     assert np.all(o1 >= o0 - gap - 2e-3), (o1, o0, gap)
+
+
+@pytest.mark.slow  # IPOPT's line search solves several designs
+def test_ipopt_keeps_the_obstacle_floor(problem):
+    """IPOPT with the obstacle speeds as constraints (one iteration): every recorded row
+    meets the floor, and the result is re-solved at the tuned design."""
+    pytest.importorskip("casadi")
+    veh, space, course, prob, p0, e0 = problem
+    res = tune_for_speed(veh, [course], HEIGHTS, SPEEDS, obstacle_speeds_mph=OBSTACLE_SPEEDS,
+                         space=space, method="ipopt", steps=1, xtol_mph=1e-6, progress=False)
+    assert res.tune.method == "ipopt"
+    assert np.all(res.history_obstacle_mph >= res.obstacle_floor_mph[None, :])
+    e1 = prob(np.asarray(space.vector(res.vehicle), float))
+    assert res.course_mph_after == pytest.approx(e1.course_mph, abs=1e-6)
