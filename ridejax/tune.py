@@ -59,8 +59,11 @@ range of the given speeds (:func:`ridejax.speed_limit.solve_limit_speed`) and ta
 implicit-function gradient (:func:`ridejax.speed_limit.limit_speed_gradient`) at every
 step, and minimises minus their mean.  It costs a root solve and a gradient per terrain
 and step (tens of seconds each on two cores) and is checked only by a slow test.
-TODO(speed-limit): follow that module's API if it changes; a batched solve over the
-terrains would make it several times cheaper.
+TODO(speed-limit): follow that module's API if it changes.  The batched form (one
+surface and one vmapped implicit-function gradient over every course per step, the
+mean or a smooth minimum, and the 2.5 g obstacle speeds as constraints) is
+:func:`ridejax.speed_tune.tune_for_speed`; this hook is kept for its exact
+``solve_limit_speed`` semantics (a bracket, 1e-9 mph).
 """
 
 from __future__ import annotations
