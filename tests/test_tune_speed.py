@@ -1,7 +1,8 @@
 """Tune for speed (issue 18, item 1): ridejax.speed_tune and ``tune --maximize limit-speed``.
 
-Default tests share one module fixture: the jeep's damper space, one short course and
-one obstacle height, and one set of compiled kernels (the two surfaces, one reverse pass
+The tests of the solved problem share one module fixture (slow set: its compiles are
+~80 s of CPU; the default suite keeps the statistics and the input checks): the jeep's
+damper space, one short course and one obstacle height, and one set of compiled kernels (the two surfaces, one reverse pass
 and one secant over every crossing).  The objective's and the constraint's gradients
 (the implicit-function rule) are checked against central differences of the limit
 speeds re-solved for vehicles perturbed in one parameter, the step chosen to move the
@@ -65,6 +66,7 @@ def _fd_check(prob, p0, e0, which: str, names, space):
     return checked
 
 
+@pytest.mark.slow  # the shared fixture compiles four kernels (~80 s CPU): the default suite must fit 10 min
 def test_start_reaches_both_limits_inside_the_ranges(problem):
     _, _, _, _, _, e0 = problem
     assert e0.course_status == ("reached",) and e0.obstacle_status == ("reached",)
@@ -72,6 +74,7 @@ def test_start_reaches_both_limits_inside_the_ranges(problem):
     assert OBSTACLE_SPEEDS[0] < e0.obstacle_mph[0] < OBSTACLE_SPEEDS[-1]
 
 
+@pytest.mark.slow  # the shared fixture compiles four kernels (~80 s CPU): the default suite must fit 10 min
 def test_objective_gradient_matches_re_solved_6w_speeds(problem):
     """d(6 W speed)/dp by the rule against re-solved limits of perturbed vehicles."""
     veh, space, _, prob, p0, e0 = problem
@@ -114,6 +117,7 @@ def test_statistics_value_and_gradient():
         assert ds[k] == pytest.approx(fd, rel=1e-7)
 
 
+@pytest.mark.slow  # the shared fixture compiles four kernels (~80 s CPU): the default suite must fit 10 min
 def test_one_step_keeps_the_obstacle_floor_and_raises_the_speed(problem):
     """One projected Adam step with the default floor (the start's own 2.5 g speed):
     every row of the history holds the floor, and the objective does not fall."""
