@@ -11,8 +11,21 @@ import ctypes
 import gc
 import os
 
-import jax
-import pytest
+# The tests check what the programs compute, not how fast: XLA's LLVM back end at its
+# lowest optimisation level compiles the same HLO programs faster (XLA time of
+# test_gradients + test_adjoint 221 s -> 171 s; the suite's CPU 1464 s -> 1307 s, both on
+# a loaded box), at the price of slower machine code, which the tests' short runs do not
+# feel.  It can change rounding (a multiply-add fused or not), which every
+# tolerance here already covers: each compares programs that XLA compiles differently
+# anyway (a batch against a run alone, a block kernel against one scan).  Speed is
+# measured by ``ridejax bench``, at XLA's default level.  Set before JAX starts its
+# back end, and inherited by the processes the tests start (the command line, notebooks).
+_O0 = "--xla_backend_optimization_level=0"
+if _O0.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = " ".join(filter(None, [os.environ.get("XLA_FLAGS", ""), _O0]))
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
@@ -24,7 +37,7 @@ def _session_compilation_cache(tmp_path_factory):
         # One folder for the session's workers (their base folders share a parent): a
         # program one worker compiled, the other loads.  JAX writes an entry once and a
         # reader that meets a half-written one warns and compiles (never a wrong program:
-        # the entries are compressed and checked on reading).
+        # a truncated entry fails to decompress).
         folder = tmp_path_factory.getbasetemp().parent / "jax-cache"
         folder.mkdir(exist_ok=True)
     else:
