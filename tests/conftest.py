@@ -1,7 +1,8 @@
 """Test configuration: float64 everywhere (the reference and validation precision).
 
-Memory: a module's compiled programs are released when it ends (``jax.clear_caches``),
-so a test process holds one module's programs, not the whole suite's (it grew to 6 GB).
+Memory: a test process releases its compiled programs (``jax.clear_caches``) after the
+module that takes it past ``_KEEP_BELOW_MB`` resident, so it never holds the whole
+suite's programs (it grew to 6 GB), and modules in between share what they traced.
 What a later module compiles again comes from a compilation cache on disk that lives for
 the session (one folder, shared by pytest-xdist's workers), so the release costs a load,
 not a compile, and a program that both workers need is compiled once.
@@ -60,12 +61,30 @@ def _return_freed_memory() -> None:
         pass
 
 
+_KEEP_BELOW_MB = 900.0
+"""A test process keeps its compiled programs between modules while it holds less than
+this (resident), and releases them after the module that crossed it."""
+
+
+def _resident_mb() -> float:
+    """This process's resident memory, MB; infinite where /proc is not there (release)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return float("inf")
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _release_compiled_programs():
     yield
-    jax.clear_caches()
-    gc.collect()
-    _return_freed_memory()
+    # Releasing after every module bounded the memory but made each later module trace
+    # and load again what an earlier one had (the traces alone were ~13 % of the suite's
+    # time): release only when the process has grown.
+    if _resident_mb() >= _KEEP_BELOW_MB:
+        jax.clear_caches()
+        gc.collect()
+        _return_freed_memory()
 
 
 # The longest file first: under ``-n 2 --dist loadfile`` (the README's command) one worker

@@ -118,21 +118,10 @@ def test_frequency_response_matches_linear_model(freq_hz):
     assert abs(sim - expected) / abs(expected) < 5e-3
 
 
-@pytest.mark.parametrize("smoothing", ["exact", "smoothed"])
-def test_wheel_arrays_layout_equals_wheel_by_wheel(smoothing):
-    """The JAX layout (every wheel quantity an array, one vmap per wheel structure, curves
-    padded with zero slope changes) is the same equations as the wheel-by-wheel one:
-    forces and their Jacobian agree to rounding (1e-13 of the largest entry: a sum over
-    wheels in another order) on vehicles with tandems, a hitch, a sprocket, one-way and
-    missing dampers and curves of different knot counts."""
-    import vehicles
-    from ridejax.bench_process import spread_wheels
+def _layouts_agree(fleet, smoothing):
     from ridejax.dynamics import DEFAULT_SMOOTHING, generalized_forces, n_dof
-    from ridejax.run import load_vehicle
 
     ops = JaxOps(EXACT if smoothing == "exact" else DEFAULT_SMOOTHING)
-    fleet = {"m151a1": load_vehicle("m151a1"), "tracked6": load_vehicle("tracked6"),
-             "truck_tandem_hitch": vehicles.truck_tandem_hitch(), "12 wheels": spread_wheels(load_vehicle("m151a1"), 12)}
     rng = np.random.default_rng(7)
     ref = StaticReference(jnp.asarray(0.1), jnp.asarray(-0.1), jnp.asarray(0.0))
     for name, veh in fleet.items():
@@ -153,3 +142,27 @@ def test_wheel_arrays_layout_equals_wheel_by_wheel(smoothing):
             (a, ja), (b, jb) = arrays(y, road), by_wheel(y, road)
             assert float(jnp.max(jnp.abs(a - b))) <= 1e-13 * float(jnp.max(jnp.abs(b))), name
             assert float(jnp.max(jnp.abs(ja - jb))) <= 1e-13 * float(jnp.max(jnp.abs(jb))), name
+
+
+@pytest.mark.parametrize("smoothing", ["exact", "smoothed"])
+def test_wheel_arrays_layout_equals_wheel_by_wheel(smoothing):
+    """The JAX layout (every wheel quantity an array, one vmap per wheel structure, curves
+    padded with zero slope changes) is the same equations as the wheel-by-wheel one:
+    forces and their Jacobian agree to rounding (1e-13 of the largest entry: a sum over
+    wheels in another order) on vehicles with tandems, a hitch, a sprocket, one-way and
+    missing dampers, curves of different knot counts and six road wheels (tracked6)."""
+    import vehicles
+    from ridejax.run import load_vehicle
+
+    _layouts_agree({"m151a1": load_vehicle("m151a1"), "tracked6": load_vehicle("tracked6"),
+                    "truck_tandem_hitch": vehicles.truck_tandem_hitch()}, smoothing)
+
+
+@pytest.mark.slow  # the wheel-by-wheel Jacobian of 12 wheels compiles for ~20 s
+@pytest.mark.parametrize("smoothing", ["exact", "smoothed"])
+def test_wheel_arrays_layout_of_the_jeep_spread_to_12_wheels(smoothing):
+    """The same on the jeep's wheels spread to 12 (one structure of 12 wheels)."""
+    from ridejax.bench_process import spread_wheels
+    from ridejax.run import load_vehicle
+
+    _layouts_agree({"12 wheels": spread_wheels(load_vehicle("m151a1"), 12)}, smoothing)
