@@ -87,18 +87,28 @@ def _release_compiled_programs():
         _return_freed_memory()
 
 
-# The longest file first: under ``-n 2 --dist loadfile`` (the README's command) one worker
-# runs the notebooks while the other works through the rest, instead of the notebooks
-# starting last and running alone.
-_FIRST = ("test_notebooks.py",)
+# The longest files first, longest to shortest: pytest-xdist's ``loadfile`` (the README's
+# command) hands a worker the next file when it is almost done with its last, so this is
+# the longest-first rule of list scheduling, and the suite ends on short files instead of
+# one worker running a long one alone.  The notebooks start at once, on one worker, while
+# the other works through the rest.  Order measured with ``--durations=0`` (2026-12-17);
+# files not listed follow in their collected order.
+_LONGEST_FIRST = (
+    "test_notebooks.py", "test_fuzz.py", "test_dynamics.py", "test_validate.py",
+    "test_compile_once.py", "test_leveling.py", "test_gradients.py", "test_speed_limit.py",
+    "test_reference.py", "test_adjoint.py", "test_sweep.py", "test_record.py",
+    "test_bcret.py", "test_limit_uncertainty.py", "test_appendix_i.py", "test_metrics.py",
+    "test_packaging.py", "test_equilibrium_robust.py", "test_bench.py",
+)
 
 
 def pytest_configure(config):
     # pytest-xdist's loadfile otherwise sends the files with the most tests first, which
-    # puts the notebooks (few tests, five minutes) last.
+    # puts the notebooks (few tests, four minutes) last.
     if hasattr(config.option, "loadscopereorder"):
         config.option.loadscopereorder = False
 
 
 def pytest_collection_modifyitems(config, items):
-    items.sort(key=lambda item: item.path.name not in _FIRST)  # stable: order kept within
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: order kept within

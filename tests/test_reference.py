@@ -247,9 +247,8 @@ def test_jax_path_converges_at_fourth_order():
     ref = R.simulate_exact(veh, road, speed, dt=coarse, rtol=1e-12, atol=1e-12)
     qr = np.asarray(ref.q)
     dts, errs = [], []
-    sim = eqx.filter_jit(simulate)
     for k in (1, 2, 4):
-        tr = sim(veh, road, speed, dt=coarse / k, n_steps=steps_for(veh, road, speed, coarse / k))
+        tr = simulate(veh, road, speed, dt=coarse / k)  # eager: the block kernel per step
         q = np.asarray(tr.q)[::k][: qr.shape[0]]
         errs.append(np.max(np.abs(q - qr[: q.shape[0]])))
         dts.append(coarse / k)
