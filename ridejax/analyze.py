@@ -130,6 +130,10 @@ def _check_record(data: dict, file: str) -> None:
         if a.dtype.kind not in "US" or a.ndim != 0:
             raise bad("one text", key, f"{a.dtype} {a.shape}")
     numeric("speed_mph", 0)
+    # Optional (the static state; a record without a usable one has no static rows), but
+    # never text: a number of any size is the static rows' business, a text the file's.
+    if "static_q" in data and np.asarray(data["static_q"]).dtype.kind not in "iuf":
+        raise bad(f"real numbers (found {np.asarray(data['static_q']).dtype})", "static_q")
     numeric("driver_x_ft", 0)
     numeric("driver_y_ft", 0)
     front = np.asarray(data["tandem_front"])

@@ -87,3 +87,19 @@ def test_an_older_record_without_the_new_keys_still_loads(truck_record, tmp_path
     assert not set(KEYS[1:]) & set(rec)
     np.testing.assert_array_equal(rec["tandem_pitch_rad"], load_record(path)["tandem_pitch_rad"])
     assert RunRecord.load(tmp_path / "old.npz").n_wheels == 3
+
+
+def test_a_static_state_saved_as_text_is_refused_naming_the_file_and_field(truck_record,
+                                                                            tmp_path):
+    # Found by tests/test_fuzz.py (record arrays): a text static_q reached float() and
+    # raised ValueError instead of the file's InputError.
+    from ridejax.errors import InputError
+
+    _, _, path = truck_record
+    arrays = dict(np.load(path))
+    arrays["static_q"] = np.array("fast")
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(InputError) as e:
+        RunRecord.load(bad)
+    assert e.value.file == str(bad) and e.value.field == "static_q"
