@@ -28,8 +28,8 @@ mutants that keep the file's structure reuse one compiled run.  A terrain mutant
 driven over a window of the profile that starts a few feet before its first mutated
 card, so the run crosses the damage.
 
-Case counts: ``FUZZ_CASES`` per test, 3,100 in all; the default suite runs 25 % of
-them (``derandomize=True``: the same 817 cases on every CI run, no example database),
+Case counts: ``FUZZ_CASES`` per test, 3,100 in all; the default suite runs 40 % of
+them (``derandomize=True``: the same 1,240 cases on every CI run, no example database),
 ``HYPOTHESIS_PROFILE=full`` all 3,100.  A longer, random search::
 
     HYPOTHESIS_PROFILE=long python3 -m pytest tests/test_fuzz.py
@@ -78,10 +78,10 @@ TERRAIN_TEXTS = {p.stem: p.read_text() for p in sorted((REPO / "terrains").glob(
 SPEC_TEXT = (REPO / "ridejax" / "data" / "m151a1.toml").read_text()
 
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
-# "ci" (the default suite) runs 25 % of the cases below (OTHER 40 %), 817 fixed ones; "full" all
+# "ci" (the default suite) runs 40 % of the cases below, 1,240 fixed ones; "full" all
 # 3,100; "long" ten times that with fresh seeds.  The cases are fixed (derandomized), so
-# CI sees the same 817 every run (40 % until the suite outgrew its 10 minutes).
-SCALE = {"ci": 0.25, "full": 1.0, "long": 10.0, "quick": 0.1}.get(PROFILE, 0.25)
+# CI sees the same 1,240 every run.
+SCALE = {"ci": 0.4, "full": 1.0, "long": 10.0, "quick": 0.1}.get(PROFILE, 0.4)
 FUZZ_CASES = {"vehicle": 500, "vehicle_digits": 300, "terrain": 500, "terrain_digits": 250,
               "spec": 350, "other": 300, "signal": 150, "record": 150, "record_arrays": 150,
               "options": 300, "outputs": 150}
@@ -89,15 +89,9 @@ SHORT_RUN_S = 0.5
 SPEED_MPH = 20.0
 
 
-# The OTHER expressions need 40 % of their cases for a valid one to come up (the default
-# suite checks that every reader saw both outcomes: test_fuzz_exercised_both_outcomes).
-_CI_SCALE_AT_LEAST = {"other": 0.4}
-
-
 def fuzz_settings(kind: str):
-    scale = max(SCALE, _CI_SCALE_AT_LEAST.get(kind, 0.0)) if PROFILE == "ci" else SCALE
     return settings(
-        max_examples=max(1, int(FUZZ_CASES[kind] * scale)),
+        max_examples=max(1, int(FUZZ_CASES[kind] * SCALE)),
         derandomize=PROFILE != "long",
         database=None,
         deadline=None,
