@@ -25,6 +25,27 @@ _O0 = "--xla_backend_optimization_level=0"
 if _O0.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = " ".join(filter(None, [os.environ.get("XLA_FLAGS", ""), _O0]))
 
+# For the same reason, XLA:CPU's older (non-MLIR) fusion emitters: the same HLO programs,
+# compiled in about half the CPU time (jeep, 3 000-step run, CPU seconds of
+# ``.compile()``, O0: forward 5.5 -> 2.85 s, its gradient 9.4 -> 5.6 s); values equal to
+# rounding (a gradient 1.2e-13 relative).  XLA is retiring that route and a flag it no
+# longer knows aborts the process, so it is used only where a child process started with
+# it runs (asked once per session; the answer is passed on to workers and subprocesses).
+# What users run (the new emitters, XLA's default level) stays covered: the bench test
+# (tests/test_bench.py) starts its processes with XLA's flags as a user has them.
+_LEGACY = "--xla_cpu_use_fusion_emitters=false"
+_PROBED = "RIDEJAX_TEST_LEGACY_EMITTERS"
+if _PROBED not in os.environ:
+    import subprocess
+    import sys
+
+    _env = {**os.environ, "XLA_FLAGS": f"{os.environ['XLA_FLAGS']} {_LEGACY}"}
+    _ok = subprocess.run([sys.executable, "-c", "import jax; jax.devices('cpu')"], env=_env,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode == 0
+    os.environ[_PROBED] = "1" if _ok else "0"
+if os.environ[_PROBED] == "1" and _LEGACY.split("=")[0] not in os.environ["XLA_FLAGS"]:
+    os.environ["XLA_FLAGS"] = f"{os.environ['XLA_FLAGS']} {_LEGACY}"
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 

@@ -6,6 +6,7 @@ Expectations from TR 12413: the test jeep over BUMPS3 at 10 mph printed a 13.6 s
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 import ridejax
@@ -53,19 +54,27 @@ def test_two_absorbed_power_routes_agree(appendix_i):
     assert abs(r.absorbed_power_w - r.absorbed_power_psd_w) / r.absorbed_power_psd_w < 0.01
 
 
-def test_halving_step_changes_metrics_below_0p1_percent(jeep, appendix_i):
+def test_halving_step_changes_metrics_below_1e_4(jeep, appendix_i):
+    # RK4's error falls as dt^4: at the 1 ms step the three figures are converged to the
+    # README's "< 1e-4 relative" (measured: 1.0e-5 peak, 2.6e-5 RMS, 8.5e-5 power).
     fine = ridejax.ride(jeep, ridejax.load_terrain("BUMPS3"), 10.0, dt=0.5e-3)
     for key in ("peak_g", "rms_g", "absorbed_power_w"):
         a, b = getattr(appendix_i, key), getattr(fine, key)
-        assert abs(a - b) / abs(b) < 1e-3, key
+        assert abs(a - b) / abs(b) < 1e-4, key
 
 
 def test_peak_converged_in_sample_rate(jeep):
-    # ROUND6 at 8 mph: doubling the sample rate (1 kHz -> 2 kHz) moves the peak < 1 %.
+    # The README: on ROUND6 at 8 mph the peak moves 0.02 % from 1 kHz to 2 kHz sampling,
+    # and a 100 Hz record (every tenth sample) reads it 0-30 % low, by where its samples
+    # fall: the peak is a property of the sampled signal, so the sample rate is part of it.
     ter = ridejax.load_terrain("ROUND6")
     coarse = ridejax.ride(jeep, ter, 8.0)
     fine = ridejax.ride(jeep, ter, 8.0, dt=0.5e-3)
-    assert abs(coarse.peak_g - fine.peak_g) / fine.peak_g < 0.01
+    assert round(100 * abs(coarse.peak_g - fine.peak_g) / fine.peak_g, 2) == 0.02
+    tr = coarse.trajectory
+    a = np.abs(np.asarray(tr.driver_accel)[np.asarray(tr.valid)])
+    low = [100 * (1 - a[k::10].max() / a.max()) for k in range(10)]
+    assert round(min(low)) == 0 and round(max(low)) == 30, low
 
 
 def test_leveled_flag_is_read_and_vehicle_starts_at_rest(jeep):

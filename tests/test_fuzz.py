@@ -741,8 +741,15 @@ def test_fuzz_output_paths(tmp_path_factory, command, kind, force):
 
 
 def test_fuzz_case_count():
-    """The issue's floor: at least 2,000 fuzz cases per CI run."""
+    """The issue's floor: at least 2,000 fuzz cases in all; and the counts the README
+    quotes (default suite, ``full``, ``long``) are the ones the profiles run."""
     assert sum(FUZZ_CASES.values()) >= 2000
+    readme = (REPO / "README.md").read_text()
+    profiles = {"ci": 0.4, "full": 1.0, "long": 10.0}
+    counts = {k: sum(max(1, int(n * f)) for n in FUZZ_CASES.values()) for k, f in profiles.items()}
+    for words in (f"{counts['ci']:,} fixed cases in the default suite",
+                  f"all {counts['full']:,} with", f"({counts['long']:,} cases"):
+        assert words in " ".join(readme.split()), words
 
 
 def test_fuzz_exercised_both_outcomes():

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from helpers import REPO
+from test_appendix_i import REPORT
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +53,10 @@ def test_installed_wheel_runs_the_quickstart(wheel, tmp_path):
     folders are added without their own ``.pth`` files, so an editable install of
     ridejax there stays invisible).  The wheel is installed by the running pip into the
     new venv's site-packages, so the venv needs no pip of its own.
+
+    It is also the default suite's run made as a user makes it: XLA's own flags (the
+    suite's compile-time flags, tests/conftest.py, are not passed on), checked against the
+    report's Appendix I figures with tests/test_appendix_i.py's tolerances.
     """
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
@@ -64,13 +69,16 @@ def test_installed_wheel_runs_the_quickstart(wheel, tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
                     "--no-build-isolation", "--target", purelib, str(wheel)], check=True,
                    capture_output=True)
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "XLA_FLAGS")}
     code = (
         "import ridejax, sys, json; assert 'site-packages' in ridejax.__file__, ridejax.__file__;"
-        "from ridejax.cli import main; sys.exit(main(['ride', 'm151a1', 'ROUND6', '--speed', '8', '--json']))"
+        "from ridejax.cli import main; sys.exit(main(['ride', 'm151a1', '--json', '--no-cache']))"
     )
     out = subprocess.run([str(py), "-c", code], cwd=tmp_path, env=env, check=True,
                          capture_output=True, text=True)
     res = json.loads(out.stdout)
-    assert res["terrain_name"] == "ROUND6" and res["speed_mph"] == 8.0
-    assert res["peak_g"] > 0
+    assert res["terrain_name"] == "BUMPS3" and res["speed_mph"] == 10.0
+    assert round(res["length_of_run_s"], 1) == REPORT["length_of_run_s"]
+    for key in ("peak_g", "rms_g"):
+        assert abs(res[key] - REPORT[key]) / REPORT[key] < 0.10, (key, res[key])
+    assert abs(res["absorbed_power_w"] - REPORT["absorbed_power_w"]) < 0.10
