@@ -169,10 +169,12 @@ class _Curves(eqx.Module):
                        mat("knots"), mat("dslopes"),
                        tuple(-1 if c is None else len(c.knots) for c in curves))
 
-    def eval(self, u, w: float):
+    def eval(self, u, w: float, hold: bool = False):
         """Values and slopes ``(N,)``, ramps and ramp slopes ``(N, K)``, at ``u`` ``(N,)``."""
         v = u[:, None] - self.knots
         r, rd = _ramp_and_slope(v, w)
+        if hold and self.knots.shape[1]:
+            r, rd = _pack([r, rd])
         val = self.y0 + self.slope_lo * (u - self.x0)
         slope = self.slope_lo
         if os.environ.get("RIDEJAX_ADJ_DOT") == "1" and self.knots.shape[1]:
@@ -429,8 +431,9 @@ def fused_samples(run, n: int, save: str):
     xd, yd = pveh.driver_x, pveh.driver_y
     sm = ops.smoothing
     wd, wr, wf = sm.deflection, sm.rate, sm.force
-    b_stage = var["barrier"] in ("stage", "fine")
-    b_fine = var["barrier"] == "fine"
+    b_stage = var["barrier"] in ("stage", "fine", "fine2")
+    b_fine = var["barrier"] in ("fine", "fine2")
+    b_fine2 = var["barrier"] == "fine2"
 
     def scan(susp, carry0, stages: bool):
         step = run.make_step(_with_susp(pveh, susp), stages=False)
@@ -491,9 +494,9 @@ def fused_samples(run, n: int, save: str):
                 rate_d = jnp.where(one_way, rrd, 1.0)
             else:
                 rate, rate_d = dd, None
-            fs, sl_s, r_s, rd_s = spring.eval(d, wd)
-            fd, sl_d, r_d, rd_d = damper.eval(rate, wr)
-            contact, rd_td = _ramp_and_slope(td, wd)
+            fs, sl_s, r_s, rd_s = spring.eval(d, wd, b_fine2)
+            fd, sl_d, r_d, rd_d = damper.eval(rate, wr, b_fine2)
+            contact, rd_td = _bar(_ramp_and_slope(td, wd), b_fine2)
             st = rd_td if wd > 0.0 else smooth_step(td, wd)
             tsv, tssl, _, _ = tspring.eval(contact, wd)
             tdv, tdsl, _, _ = tdamper.eval(tdd, wr)
