@@ -46,7 +46,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
-import os
 
 from .curves import _Prepared, smooth_ramp, smooth_step
 from .dynamics import sincos, unstack
@@ -169,18 +168,12 @@ class _Curves(eqx.Module):
                        mat("knots"), mat("dslopes"),
                        tuple(-1 if c is None else len(c.knots) for c in curves))
 
-    def eval(self, u, w: float, hold: bool = False):
+    def eval(self, u, w: float):
         """Values and slopes ``(N,)``, ramps and ramp slopes ``(N, K)``, at ``u`` ``(N,)``."""
         v = u[:, None] - self.knots
         r, rd = _ramp_and_slope(v, w)
-        if hold and self.knots.shape[1]:
-            r, rd = _pack([r, rd])
         val = self.y0 + self.slope_lo * (u - self.x0)
         slope = self.slope_lo
-        if os.environ.get("RIDEJAX_ADJ_DOT") == "1" and self.knots.shape[1]:
-            val = val + jnp.einsum("nk,nk->n", self.dslopes, r)
-            slope = slope + jnp.einsum("nk,nk->n", self.dslopes, rd)
-            return val, slope, r, rd
         for j in range(self.knots.shape[1]):
             val = val + self.dslopes[:, j] * r[:, j]
             slope = slope + self.dslopes[:, j] * rd[:, j]
@@ -377,223 +370,11 @@ def adjoint_samples(run, n: int, save: str):
         step_st = run.make_step(_with_susp(pveh, susp), stages=True)
         xs = (rows, g_drv, per(g_qs) if per else None, per(g_vs) if per else None,
               per(g_as) if per else None, jnp.arange(n))
-        (lq, lv, acc), _ = jax.lax.scan(back, init, xs, reverse=True,
-                                        unroll=_variant()["unroll"])
+        (lq, lv, acc), _ = jax.lax.scan(back, init, xs, reverse=True)
         acc = (cur[0].finish(acc[0]), cur[1].finish(acc[1]))
         g_susp = tuple((acc[0].prepared(i), acc[1].prepared(i)) for i in range(len(wheels)))
         q0, v0, r0 = carry0
         g_carry = (tuple(lq), tuple(lv), jax.tree.map(jnp.zeros_like, r0))
-        return g_susp, g_carry
-
-    samples.defvjp(fwd, bwd)
-    return samples(_susp(pveh), run.carry)
-
-
-# --------------------------------------------------------------------------------------
-# The fused reverse step (experimental variants; selected by RIDEJAX_ADJ_VARIANT).
-
-import os  # noqa: E402
-
-
-def _variant() -> dict:
-    v = os.environ.get("RIDEJAX_ADJ_VARIANT", "fused")
-    out = {"barrier": "stage", "unroll": 1}
-    for part in v.split(":")[1:]:
-        k, val = part.split("=")
-        out[k] = int(val) if val.isdigit() else val
-    out["name"] = v.split(":")[0]
-    return out
-
-
-def _bar(tree, on: bool):
-    """``tree`` behind one fusion boundary: its leaves raveled into one buffer (XLA:CPU
-    drops bare optimization barriers before fusion; a concatenate is what holds)."""
-    if not on:
-        return tree
-    leaves, tdef = jax.tree.flatten(tree)
-    return jax.tree.unflatten(tdef, _pack(leaves))
-
-
-def fused_samples(run, n: int, save: str):
-    """:func:`adjoint_samples` with the reverse step written as one pass over arrays:
-    each stage's forward values and the pieces of its Jacobian (curve slopes, ramps and
-    ramp slopes as ``(N, K)`` arrays, the tire's terms as ``(N,)``) computed once, then
-    the four stages' transposes; the state's cotangents as ``(ndof,)`` arrays."""
-    from .integrate import _sample_out
-
-    var = _variant()
-    pveh, ops, dt = run.pveh, run.ops, run.dt
-    if not _prepared_ok(pveh):
-        raise ValueError("checkpoint='adjoint' needs curves of at most 16 knots")
-    nd = 2 + len(pveh.wheels)
-    nw = len(pveh.wheels)
-    inv_m = jnp.asarray(run.inv_m, dtype=float)
-    xd, yd = pveh.driver_x, pveh.driver_y
-    sm = ops.smoothing
-    wd, wr, wf = sm.deflection, sm.rate, sm.force
-    b_stage = var["barrier"] in ("stage", "fine", "fine2")
-    b_fine = var["barrier"] in ("fine", "fine2")
-    b_fine2 = var["barrier"] == "fine2"
-
-    def scan(susp, carry0, stages: bool):
-        step = run.make_step(_with_susp(pveh, susp), stages=False)
-
-        def body(c, k):
-            res = step(c, k)
-            out = _sample_out(res[1], save)
-            if not stages:
-                return res[0], out
-            flat, tdef[0] = ravel_pytree(c)
-            return res[0], (out, flat)
-
-        return jax.lax.scan(body, carry0, jnp.arange(n))[1]
-
-    tdef = [None]
-
-    @jax.custom_vjp
-    def samples(susp, carry0):
-        return scan(susp, carry0, False)
-
-    def fwd(susp, carry0):
-        out, rows = scan(susp, carry0, True)
-        return out, (susp, carry0, rows)
-
-    def bwd(res, g_out):
-        susp, carry0, rows = res
-        if save == "driver":
-            g_drv = g_out
-            g_qs = g_vs = g_as = None
-        else:
-            g_qs, g_vs, g_as, g_drv, _ = g_out
-        h = dt
-        wheels = pveh.wheels
-        spring, damper = _Curves.of([sp for sp, _ in susp]), _Curves.of([dm for _, dm in susp])
-        tspring = _Curves.of([w.tire_spring for w in wheels])
-        tdamper = _Curves.of([w.tire_damper for w in wheels])
-        x = jnp.stack([jnp.asarray(w.x, dtype=float) for w in wheels])
-        one_way = np.array([w.damper is not None and not w.damper.two_way for w in wheels])
-        ow = bool(one_way.any())
-        weight = jnp.stack([jnp.asarray(w.weight, dtype=float) for w in wheels])
-        half_w = jnp.asarray(pveh.sprung_weight, dtype=float) / 2.0
-        im_w = inv_m[2:]
-
-        def stage_fwd(q, v, r):
-            """Accelerations ``(nd,)`` at ``(q, v)`` ``(nd,)`` and the stage's Jacobian
-            pieces."""
-            s, c = _bar(sincos(q[1]), b_fine)
-            xc = x * c
-            wpos, wvel = q[2:], v[2:]
-            d = wpos - (q[0] + x * s)
-            dd = wvel - (v[0] + xc * v[1])
-            td = r.height - wpos
-            tdd = r.rate - wvel
-            d, dd, td, tdd = _bar((d, dd, td, tdd), b_fine)
-            if ow:
-                rr, rrd = _ramp_and_slope(dd, wr)
-                rate = jnp.where(one_way, rr, dd)
-                rate_d = jnp.where(one_way, rrd, 1.0)
-            else:
-                rate, rate_d = dd, None
-            fs, sl_s, r_s, rd_s = spring.eval(d, wd, b_fine2)
-            fd, sl_d, r_d, rd_d = damper.eval(rate, wr, b_fine2)
-            contact, rd_td = _bar(_ramp_and_slope(td, wd), b_fine2)
-            st = rd_td if wd > 0.0 else smooth_step(td, wd)
-            tsv, tssl, _, _ = tspring.eval(contact, wd)
-            tdv, tdsl, _, _ = tdamper.eval(tdd, wr)
-            tt, rd_t = _ramp_and_slope(tsv + st * tdv, wf)
-            f = fs + fd
-            f, tt = _bar((f, tt), b_fine)
-            xf = jnp.sum(x * f)
-            a = jnp.concatenate([jnp.stack([(jnp.sum(f) - half_w) * inv_m[0],
-                                            c * xf * inv_m[1]]),
-                                 (tt - f - weight) * im_w])
-            lin = dict(s=s, c=c, xc=xc, thd=v[1], xf=xf, d=d, rate=rate, sl_s=sl_s,
-                       sl_d=sl_d, r_s=r_s, rd_s=rd_s, r_d=r_d, rd_d=rd_d,
-                       g_td_f=tssl * rd_td + tdv * _step_d(td, wd), g_tdd_f=st * tdsl,
-                       rd_t=rd_t)
-            if ow:
-                lin["rate_d"] = rate_d
-            return _bar((a, lin), b_stage)
-
-        def stage_bwd(L, g_a, acc):
-            gF = g_a * inv_m
-            gw_force = gF[2:]
-            g_f = gF[0] + L["xc"] * gF[1] - gw_force
-            g_t = gw_force * L["rd_t"]
-            g_f, g_t = _bar((g_f, g_t), b_fine)
-            g_td = g_t * L["g_td_f"]
-            g_tdd = g_t * L["g_tdd_f"]
-            g_d = g_f * L["sl_s"]
-            g_dd = g_f * L["sl_d"]
-            if ow:
-                g_dd = g_dd * L["rate_d"]
-            gc = g_f[:, None]
-            acc = (acc[0] + _Curves(g_f, g_f * (L["d"] - spring.x0), jnp.zeros_like(g_f),
-                                    gc * L["rd_s"], gc * L["r_s"], spring.counts),
-                   acc[1] + _Curves(g_f, g_f * (L["rate"] - damper.x0), jnp.zeros_like(g_f),
-                                    gc * L["rd_d"], gc * L["r_d"], damper.counts))
-            xg_dd = jnp.sum(x * g_dd)
-            g_s = -jnp.sum(x * g_d)
-            g_c = L["xf"] * gF[1] - xg_dd * L["thd"]
-            gq = jnp.concatenate([jnp.stack([-jnp.sum(g_d), g_s * L["c"] - g_c * L["s"]]),
-                                  g_d - g_td])
-            gv = jnp.concatenate([jnp.stack([-jnp.sum(g_dd), -xg_dd * L["c"]]),
-                                  g_dd - g_tdd])
-            gq, gv, acc = _bar((gq, gv, acc), b_stage)
-            return gq, gv, acc
-
-        def back(carry, xs):
-            Lq, Lv, acc = carry
-            row, gd, gq_s, gv_s, ga_s, k = xs
-            qt, vt, r0 = tdef[0](row)
-            q, v = jnp.stack(qt), jnp.stack(vt)
-            rm, r1 = run.roads(k)
-            # The stage chain, forward (the same arithmetic as the step's).
-            a0, L1 = stage_fwd(q, v, r0)
-            q2, v2 = q + (0.5 * h) * v, v + (0.5 * h) * a0
-            a2, L2 = stage_fwd(q2, v2, rm)
-            q3, v3 = q + (0.5 * h) * v2, v + (0.5 * h) * a2
-            a3, L3 = stage_fwd(q3, v3, rm)
-            q4, v4 = q + h * v3, v + h * a3
-            _, L4 = stage_fwd(q4, v4, r1)
-            # Reverse through the stages.
-            gq4, gv4a, acc = stage_bwd(L4, (h / 6.0) * Lv, acc)
-            g_v4 = (h / 6.0) * Lq + gv4a
-            gq3, gv3a, acc = stage_bwd(L3, (h / 3.0) * Lv + h * g_v4, acc)
-            g_v3 = (h / 3.0) * Lq + h * gq4 + gv3a
-            gq2, gv2a, acc = stage_bwd(L2, (h / 3.0) * Lv + (0.5 * h) * g_v3, acc)
-            g_v2 = (h / 3.0) * Lq + (0.5 * h) * gq3 + gv2a
-            sn, cs, thd = L1["s"], L1["c"], L1["thd"]
-            head = jnp.stack([gd, gd * (xd * cs - yd * sn)])
-            g_a0 = (h / 6.0) * Lv + (0.5 * h) * g_v2 + jnp.concatenate(
-                [head, jnp.zeros((nw,), head.dtype)])
-            if ga_s is not None:
-                g_a0 = g_a0 + ga_s
-            gq1, gv1, acc = stage_bwd(L1, g_a0, acc)
-            g_sn = gd * (-xd * thd * thd - yd * a0[1])
-            g_cs = gd * (xd * a0[1] - yd * thd * thd)
-            extra_q = jnp.stack([jnp.zeros_like(gd), g_sn * cs - g_cs * sn])
-            extra_v = jnp.stack([jnp.zeros_like(gd), -2.0 * gd * thd * (xd * sn + yd * cs)])
-            zw = jnp.zeros((nw,), head.dtype)
-            lq = Lq + gq4 + gq3 + gq2 + gq1 + jnp.concatenate([extra_q, zw])
-            lv = (Lv + (h / 6.0) * Lq + g_v4 + g_v3 + g_v2 + (0.5 * h) * gq2 + gv1
-                  + jnp.concatenate([extra_v, zw]))
-            if gq_s is not None:
-                lq = lq + gq_s
-                lv = lv + gv_s
-            return (lq, lv, acc), None
-
-        like = g_drv[0]
-        zero = jnp.zeros((nd,), like.dtype)
-        init = (zero, zero,
-                (jax.tree.map(jnp.zeros_like, spring), jax.tree.map(jnp.zeros_like, damper)))
-        xs = (rows, g_drv, g_qs, g_vs, g_as, jnp.arange(n))
-        (lq, lv, acc), _ = jax.lax.scan(back, init, xs, reverse=True, unroll=var["unroll"])
-        acc = (spring.finish(acc[0]), damper.finish(acc[1]))
-        g_susp = tuple((acc[0].prepared(i), acc[1].prepared(i)) for i in range(nw))
-        q0, v0, r0 = carry0
-        g_carry = (tuple(lq[i] for i in range(nd)), tuple(lv[i] for i in range(nd)),
-                   jax.tree.map(jnp.zeros_like, r0))
         return g_susp, g_carry
 
     samples.defvjp(fwd, bwd)

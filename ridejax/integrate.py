@@ -259,14 +259,11 @@ def simulate_run(vehicle, road, speed, dt, n_steps, smoothing, save="all", check
     flows through it).  For the package's kernels (sweeps)."""
     run = _setup(vehicle, road, speed, dt, smoothing, n_steps, static=static)
     if checkpoint == "adjoint":
-        import os
-
-        from .adjoint import adjoint_samples, fused_samples, supported
+        from .adjoint import adjoint_samples, supported
 
         if supported(vehicle):
-            fn = (adjoint_samples if os.environ.get("RIDEJAX_ADJ_VARIANT", "fused").startswith("old")
-                  else fused_samples)
-            return _trajectory(run, fn(run, run.n_steps, save), run.n_steps, dt, save)
+            return _trajectory(run, adjoint_samples(run, run.n_steps, save), run.n_steps, dt,
+                               save)
         checkpoint = True
     _, _, out = run_block(run, run.carry, 0, run.n_steps, save, checkpoint=checkpoint,
                           unroll=unroll)
@@ -443,7 +440,6 @@ class _Run(NamedTuple):
     inv_m: Array | None = None
     ops: JaxOps | None = None
     dt: float | None = None
-    roads: Callable | None = None  # roads(k) -> (road at t_k + dt/2, road at t_{k+1})
 
 
 def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
@@ -542,14 +538,10 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
 
         return step
 
-    def roads(k):
-        return (_road_at(vehicle, wheels, ground, speed, 2 * k + 1, dt, zeros),
-                _road_at(vehicle, wheels, ground, speed, 2 * k + 2, dt, zeros))
-
     step = make_step(pveh)
     r_first = _road_at(vehicle, wheels, ground, speed, 0, dt, zeros)
     carry = (tuple(q0[i] for i in range(nd)), (zeros,) * nd, r_first)
     return _Run(carry=carry, step=step, n_steps=None if n_steps is None else int(n_steps),
                 length_of_run=run_length(vehicle, road, speed), speed=speed,
                 static_residual=residual, static=(q_static, residual), pveh=pveh,
-                make_step=make_step, inv_m=inv_m, ops=ops, dt=float(dt), roads=roads)
+                make_step=make_step, inv_m=inv_m, ops=ops, dt=float(dt))
