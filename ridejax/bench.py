@@ -16,7 +16,8 @@ model:
    runs of 20 s, with its memory (XLA's buffer assignment, and the peak resident memory
    of a process that does only that); beside it, timed in the same process in
    interleaved rounds, the same with the hand-written discrete adjoint
-   (``checkpoint="adjoint"``, :mod:`ridejax.adjoint`) and today's per-step checkpointing;
+   (``checkpoint="adjoint"``, :mod:`ridejax.adjoint`) and today's per-step checkpointing,
+   by wall time and by the process's CPU time (steadier on a shared machine);
 4. **baselines** on one run (the jeep over BUMPS3 at 10 mph), in the same process:
    ``scipy.integrate.solve_ivp`` (RK45, ``rtol = 1e-6``; and ``1e-7``, the tolerance at
    which its error is ridejax's) on the same equations with exact curves, a plain
@@ -528,14 +529,28 @@ def gradient(sizes: Sizes, progress) -> dict:
     c_adj = vg_adj.lower(params, roads, speeds).compile()
     _, grads_adj = c_adj(params, roads, speeds)
     g_adj = np.concatenate([np.ravel(x) for x in jax.tree.leaves(grads_adj)])
+    # Wall time (minimum per program) and this process's CPU time (minimum per program):
+    # on a shared machine the CPU time of a call moves far less with the load than its
+    # wall time (measured at load 5-8 on 2 cores: the minima agreed to 1 ms round after
+    # round while the wall minima kept falling), so its ratio is printed beside.
     t_f2 = t_v2 = t_adj = float("inf")
+    cpu = {"forward": float("inf"), "checkpoint": float("inf"), "adjoint": float("inf")}
+
+    def timed(key, compiled):
+        p0 = time.process_time()
+        t = _best(lambda: compiled(params, roads, speeds), 1)[0]
+        cpu[key] = min(cpu[key], time.process_time() - p0)
+        return t
+
     for _ in range(sizes.repeats + 1):
-        t_f2 = min(t_f2, _best(lambda: c_fwd(params, roads, speeds), 1)[0])
-        t_v2 = min(t_v2, _best(lambda: c_vg(params, roads, speeds), 1)[0])
-        t_adj = min(t_adj, _best(lambda: c_adj(params, roads, speeds), 1)[0])
+        t_f2 = min(t_f2, timed("forward", c_fwd))
+        t_v2 = min(t_v2, timed("checkpoint", c_vg))
+        t_adj = min(t_adj, timed("adjoint", c_adj))
     md_adj = mem_dict(c_adj.memory_analysis())
     adjoint = {"forward_s": t_f2, "checkpoint_s": t_v2, "adjoint_s": t_adj,
                "ratio_checkpoint": t_v2 / t_f2, "ratio": t_adj / t_f2,
+               "cpu_s": cpu, "cpu_ratio_checkpoint": cpu["checkpoint"] / cpu["forward"],
+               "cpu_ratio": cpu["adjoint"] / cpu["forward"],
                "memory_analysis": md_adj,
                "peak_memory_bytes": md_adj["temp_size_in_bytes"]
                + md_adj["argument_size_in_bytes"] + md_adj["output_size_in_bytes"],
@@ -543,7 +558,8 @@ def gradient(sizes: Sizes, progress) -> dict:
                "grad_max_rel_diff": float(np.max(np.abs(g_adj - g))
                                           / max(np.max(np.abs(g)), 1e-300))}
     progress(f"gradient, interleaved: forward {t_f2:.2f} s, per-step checkpoint "
-             f"x{t_v2 / t_f2:.2f}, discrete adjoint x{t_adj / t_f2:.2f}")
+             f"x{t_v2 / t_f2:.2f}, discrete adjoint x{t_adj / t_f2:.2f} (CPU time: "
+             f"x{adjoint['cpu_ratio_checkpoint']:.2f}, x{adjoint['cpu_ratio']:.2f})")
 
     md = mem_dict(mem)
     # XLA:CPU's peak_memory_in_bytes leaves out the temporaries; their sum is the bound.
@@ -997,7 +1013,10 @@ def format_report(r: dict) -> str:
             f"   same process, interleaved: forward {a['forward_s']:.2f} s; value+grad with "
             f"per-step checkpoint (today) {a['checkpoint_s']:.2f} s = x{a['ratio_checkpoint']:.2f}"
             f", with the discrete adjoint (checkpoint='adjoint') {a['adjoint_s']:.2f} s = "
-            f"x{a['ratio']:.2f} (target <= 3), memory {a['peak_memory_bytes'] / 2**20:.0f} MiB"
+            f"x{a['ratio']:.2f} (target <= 3)"
+            + (f"; by this process's CPU time x{a['cpu_ratio_checkpoint']:.2f} and "
+               f"x{a['cpu_ratio']:.2f}" if "cpu_ratio" in a else "")
+            + f", memory {a['peak_memory_bytes'] / 2**20:.0f} MiB"
             f" per device, gradient max rel. diff {a['grad_max_rel_diff']:.1e}; XLA ops per "
             f"run-step {a['xla_ops_per_step_loops']}")
     lines.append(
