@@ -68,6 +68,10 @@ from .limit_uncertainty import limit_speed_by_roughness as limit_speed_by_roughn
 from . import speed_tune as speed_tune
 from .speed_tune import SpeedTuneResult as SpeedTuneResult
 from .speed_tune import tune_for_speed as tune_for_speed
+from . import pareto as pareto
+from .pareto import ParetoFront as ParetoFront
+from .pareto import non_dominated as non_dominated
+from .pareto import pareto_front as pareto_front
 from . import streaming as streaming
 from .streaming import simulate_metrics as simulate_metrics
 from .xla_options import use_compilation_cache as use_compilation_cache

@@ -507,3 +507,54 @@ def plot_curve_change(before, after, ax=None, *, xlabel: str = "rate (in/s)",
     ax.legend()
     ax.grid(True, alpha=0.3)
     return _finish(ax.figure, path, fig is not None, dpi=120, fmt=None)
+
+
+def plot_pareto(result, ax=None, *, path=None):
+    """The front between cross-country ride and obstacle peak g (:mod:`ridejax.pareto`).
+
+    Args:
+        result: a :class:`ridejax.pareto.ParetoFront`.
+        ax: matplotlib Axes to draw on (default: a new figure's).
+        path: if given, write the figure there (atomically) and return the path.
+
+    Each design is a point at (mean absorbed power W, mean peak g) on the exact reference
+    path (on the tune's model where the front was not verified): the non-dominated ones
+    filled and joined in order of power, the dominated ones open grey circles; the
+    starting design a black star; each point labelled with its weight ``w``.  The
+    tune's model values are small crosses, so the two models' gap shows.  Returns the
+    figure (or the path).
+    """
+    import numpy as np
+
+    plt = _sl_pyplot()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    ver = bool(result.verified)
+    x = np.asarray(result.reference_power_w if ver else result.model_power_w, float)
+    y = np.asarray(result.reference_peak_g if ver else result.model_peak_g, float)
+    nd = np.asarray(result.non_dominated, bool)
+    where = "exact reference path" if ver else "tune's model (not verified)"
+    order = np.flatnonzero(nd)[np.argsort(x[nd])]
+    ax.plot(x[order], y[order], "o-", color="C0", ms=6,
+            label=f"non-dominated ({int(nd.sum())} of {nd.size}), {where}")
+    if (~nd).any():
+        ax.plot(x[~nd], y[~nd], "o", mfc="none", mec="0.5", ms=7,
+                label=f"dominated ({int((~nd).sum())})")
+    if ver:
+        ax.plot(result.model_power_w, result.model_peak_g, "x", color="C1", ms=4,
+                label="the tune's model (smoothed; smooth peak)")
+    sx = result.start_reference_power_w if ver else result.start_model_power_w
+    sy = result.start_reference_peak_g if ver else result.start_model_peak_g
+    ax.plot([sx], [sy], "*", color="k", ms=13, label="starting design")
+    for k in range(x.size):
+        ax.annotate(f"w={result.weights[k]:.2g}", (x[k], y[k]), textcoords="offset points",
+                    xytext=(4, 4), fontsize=7, color="0.3")
+    ax.set_xlabel(f"mean absorbed power over {len(result.courses)} course(s) x "
+                  f"{len(result.speeds_mph)} speed(s) (W)")
+    ax.set_ylabel(f"mean peak |a| over {len(result.heights_in)} obstacle(s) (g)")
+    ax.set_title(f"{result.vehicle_name}: ride against obstacle peak ({result.size} "
+                 f"designs, weighted sum, {result.steps} steps)", fontsize=9)
+    ax.grid(True, alpha=0.4)
+    ax.legend(fontsize=7)
+    return _finish(ax.figure, path, fig is not None, dpi=120, fmt=None)
