@@ -309,22 +309,22 @@ class ParetoFront:
                 for k in range(self.size)],
         }
 
-    def design_names(self, prefix: str | None = None) -> list[str]:
-        """File names of the designs: ``<prefix>_01_w1.000.veh`` ..."""
-        prefix = prefix or (self.vehicle_name or "design").split()[0].lower()
-        width = max(2, len(str(self.size)))
-        return [f"{prefix}_{k + 1:0{width}d}_w{self.weights[k]:.3f}.veh"
-                for k in range(self.size)]
+    @staticmethod
+    def file_names(weights) -> list[str]:
+        """The designs' file names, ``design_01_w1.000.veh`` ... (known from the weights
+        alone, so that a command can refuse to replace files before it computes)."""
+        w = np.atleast_1d(np.asarray(weights, float))
+        width = max(2, len(str(w.size)))
+        return [f"design_{k + 1:0{width}d}_w{x:.3f}.veh" for k, x in enumerate(w)]
 
-    def write_vehicles(self, folder, *, force: bool = False, prefix: str | None = None
-                       ) -> list[Path]:
+    def write_vehicles(self, folder, *, force: bool = False) -> list[Path]:
         """Write every design as a classic vehicle file in ``folder`` (atomically; an
         existing file is refused, naming it, unless ``force``).  Returns the paths."""
         from ._io import check_outputs
         from .cards import atomic_write_text, format_vehicle
 
         folder = Path(folder)
-        paths = [folder / n for n in self.design_names(prefix)]
+        paths = [folder / n for n in self.file_names(self.weights)]
         check_outputs({f"design {k + 1}": p for k, p in enumerate(paths)}, force=force)
         return [atomic_write_text(p, format_vehicle(v, spaced=True))
                 for p, v in zip(paths, self.designs, strict=True)]

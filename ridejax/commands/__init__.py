@@ -7,5 +7,5 @@ writing its module and adding its name here.
 COMMANDS = ["ride", "catalog"]
 COMMANDS += ["create", "check", "level", "analyze"]
 COMMANDS += ["obstacle", "surface"]
-COMMANDS += ["sensitivity", "tune"]
+COMMANDS += ["sensitivity", "tune", "pareto"]
 COMMANDS += ["bench"]
