@@ -19,13 +19,18 @@ weights in [0, 1] (default ``linspace(1, 0, K)``), projected Adam on
 changes), inside the bounds of :func:`ridejax.tune.default_bounds` (box, ordered knots,
 monotone forces, the static ride-height / jounce-travel limits where given).  The K
 problems share everything but ``w`` and are each a box-and-chain problem, so one step of
-all of them is one compiled, ``vmap``-ed value-and-gradient over (weight x run) and one
+all of them is one compiled, ``vmap``-ed value-and-gradient over (design x run) and one
 ``vmap``-ed optax update; only the exact projection (:meth:`ridejax.tune.Bounds.project`,
 a pool-adjacent-violators solve, NumPy) runs per design.  The end points ``w = 1`` and
 ``w = 0`` are then exactly the single-objective tunes (``tune(objective=
 "absorbed_power")`` and ``tune(objective="smooth_peak_1pct")``, the same steps, the
 same projection; they differ only through Adam's ``eps`` acting on a rescaled
-gradient), which the tests check.  The epsilon-constraint form (minimise ``f_ride``
+gradient), which the tests check.  Inside the kernel every (design, run) pair is one
+simulation and one reverse pass (the run's own figure: absorbed power for a course,
+smooth peak for an obstacle); the means and the weights are applied outside, so a front
+of other weights (same sizes) reuses the compiled kernel.  Cost: tracing and compiling
+that kernel takes about a minute of CPU on this 2-core box (a ``tune`` kernel costs the
+same); then a step costs K x (runs) simulations and reverse passes.  The epsilon-constraint form (minimise ``f_ride``
 subject to ``f_obs <= eps_k``) reaches non-convex parts of a front that a weighted sum
 misses, but its constraint needs per-design feasibility restoration (as
 :func:`ridejax.speed_tune.tune_for_speed` does for one design) with a different

@@ -173,9 +173,12 @@ def test_end_points_agree_with_single_objective_tunes(front):
     """w = 1 and w = 0 against ridejax.tune.tune on each objective alone, same steps and
     learning rate.  Tolerance: the two solve the same problem by the same projected Adam;
     they differ only by the front's scaling of each objective by its starting value
-    (Adam is invariant to it but for its eps = 1e-8 against gradients of order 1e-2 per
-    typical change: ~1e-6 relative per step) and the batch's summation order (1e-15):
-    1e-5 relative in the objective, 1e-4 typical changes in the design."""
+    (Adam is invariant to it but for its eps = 1e-8, an absolute term beside sqrt(v)) and
+    the batch's summation order (1e-15): 1e-5 relative in the objective.  In the design,
+    1e-3 typical changes: a variable whose gradient is small (1e-6 per typical change:
+    a flat direction) feels eps at the 1e-2 level in its Adam step, and moves by up to
+    2e-4 typical changes apart over the 12 steps (measured), with no effect on the
+    objective at 1e-5."""
     from ridejax.speed_limit import obstacle_terrain
     from ridejax.tune import tune
 
@@ -188,8 +191,8 @@ def test_end_points_agree_with_single_objective_tunes(front):
     assert res.weights[0] == 1.0 and res.weights[-1] == 0.0
     np.testing.assert_allclose(res.model_power_w[0], ride.history.objective[-1], rtol=1e-5)
     np.testing.assert_allclose(res.model_peak_g[-1], obs.history.objective[-1], rtol=1e-5)
-    assert np.max(np.abs(res.params[0] - ride.history.params[-1]) / typ) < 1e-4
-    assert np.max(np.abs(res.params[-1] - obs.history.params[-1]) / typ) < 1e-4
+    assert np.max(np.abs(res.params[0] - ride.history.params[-1]) / typ) < 1e-3
+    assert np.max(np.abs(res.params[-1] - obs.history.params[-1]) / typ) < 1e-3
     # And each end point is the best of the front in its own objective (model).
     assert res.model_power_w[0] <= res.model_power_w.min() + 1e-12
     assert res.model_peak_g[-1] <= res.model_peak_g.min() + 1e-12
