@@ -152,11 +152,12 @@ def _runs(vehicle, terrains, speeds_mph, obstacles, obstacle_speeds_mph, dt) -> 
 
 
 def _one_run(p, road, speed, temp, is_ride, vehicle, space, n_steps, dt, smoothing):
-    """A ride row's absorbed power (W) or an obstacle row's smooth peak (g)."""
+    """A ride row's absorbed power (W) or an obstacle row's smooth peak (g); and, as aux,
+    the run's true peak (g: what the surrogate stands for)."""
     veh = space.apply(vehicle, p)
     tr = simulate(veh, road, speed, dt=dt, n_steps=n_steps, smoothing=smoothing)
     return jnp.where(is_ride, objectives.absorbed_power_w(tr),
-                     objectives.smooth_peak_g(tr, temp))
+                     objectives.smooth_peak_g(tr, temp)), objectives.peak_g(tr)
 
 
 @functools.partial(jax.jit, static_argnums=(6, 7, 8, 9))
@@ -167,7 +168,7 @@ def _front_value_and_grad(P, vehicle, roads, speeds, temps, is_ride, space, n_st
     pass per run, as the two objectives' gradients cost.  Module-level, so that fronts
     of one space and sizes share it.  The weights enter outside (``J_w`` and its
     gradient are linear in the runs')."""
-    vg = jax.value_and_grad(_one_run)
+    vg = jax.value_and_grad(_one_run, has_aux=True)
 
     def design(p):
         return jax.vmap(lambda r, v, t, m: vg(p, r, v, t, m, vehicle, space, n_steps, dt,
@@ -195,7 +196,10 @@ class ParetoFront:
         heights_in, obstacle_speeds_mph: the obstacle runs (every height at every speed).
         temperatures_g: the smooth peak's per-obstacle-run temperatures, g.
         model_power_w, model_peak_g: ``(K,)`` the tune's model (smoothed curves) at each
-            design: mean absorbed power, W, and mean smooth peak, g.
+            design: mean absorbed power, W, and mean smooth peak, g (the surrogate tuned).
+        model_true_peak_g: ``(K,)`` the mean true peak on the tune's model, g (the
+            surrogate's temperatures are held from the start, so its excess over this
+            may grow as the design moves).
         start_model_power_w, start_model_peak_g: the same for the starting design.
         reference_power_w, reference_peak_g: ``(K,)`` each design's file on the exact
             reference path: mean absorbed power, W, and mean true peak g (NaN when not
@@ -225,6 +229,7 @@ class ParetoFront:
     temperatures_g: np.ndarray
     model_power_w: np.ndarray
     model_peak_g: np.ndarray
+    model_true_peak_g: np.ndarray
     start_model_power_w: float
     start_model_peak_g: float
     reference_power_w: np.ndarray
@@ -307,6 +312,7 @@ class ParetoFront:
                 {"design": k + 1, "weight": float(self.weights[k]),
                  "model_power_w": _num(self.model_power_w[k]),
                  "model_peak_g": _num(self.model_peak_g[k]),
+                 "model_true_peak_g": _num(self.model_true_peak_g[k]),
                  "reference_power_w": _num(self.reference_power_w[k]),
                  "reference_peak_g": _num(self.reference_peak_g[k]),
                  "non_dominated": bool(self.non_dominated[k]),
@@ -545,8 +551,9 @@ def pareto_front(
     bar = _Progress(int(steps), progress, "pareto", "step")
     try:
         for k in range(int(steps) + 1):
-            f, g = _front_value_and_grad(jnp.asarray(P), *args, *static)
+            (f, true_peak), g = _front_value_and_grad(jnp.asarray(P), *args, *static)
             f, g = np.asarray(f, float), np.asarray(g, float)
+            true_peak = np.asarray(true_peak, float)[:, n_ride:].mean(axis=1)
             F_r, F_o = f[:, :n_ride].mean(axis=1), f[:, n_ride:].mean(axis=1)
             G_r, G_o = g[:, :n_ride].mean(axis=1), g[:, n_ride:].mean(axis=1)
             if scale is None:  # every design is the start at step 0: its values
@@ -620,6 +627,7 @@ def pareto_front(
         heights_in=tuple(heights), obstacle_speeds_mph=tuple(o_speeds),
         temperatures_g=np.asarray(temps, float)[n_ride:],
         model_power_w=h_r[-1].copy(), model_peak_g=h_o[-1].copy(),
+        model_true_peak_g=true_peak.copy(),
         start_model_power_w=scale[0], start_model_peak_g=scale[1],
         reference_power_w=ref_r, reference_peak_g=ref_o,
         start_reference_power_w=float(start_r), start_reference_peak_g=float(start_o),

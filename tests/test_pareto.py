@@ -56,7 +56,7 @@ def _hand_made_front(verified: bool = True) -> ParetoFront:
         params=np.tile(p0, (k, 1)), weights=np.linspace(1, 0, k), courses=("A", "B"),
         speeds_mph=(10.0,), heights_in=(6.0,), obstacle_speeds_mph=(5.0,),
         temperatures_g=np.array([0.01]), model_power_w=power + 0.01,
-        model_peak_g=peak + 0.01, start_model_power_w=4.0, start_model_peak_g=1.4,
+        model_peak_g=peak + 0.01, model_true_peak_g=peak, start_model_power_w=4.0, start_model_peak_g=1.4,
         reference_power_w=power if verified else np.full(k, np.nan),
         reference_peak_g=peak if verified else np.full(k, np.nan),
         start_reference_power_w=4.0 if verified else np.nan,
