@@ -252,3 +252,23 @@ def test_cli_writes_the_front(tmp_path, capsys):
     rc = cli.main(["pareto", "m151a1", "--terrain", str(ter), "--weights", "1,0",
                    "--out", str(out)])
     assert rc == 2 and "--force" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("as_json", [False, True])
+def test_cli_ctrl_c_writes_nothing(monkeypatch, tmp_path, capsys, as_json):
+    """A Ctrl-C while the front is computed (the engine stubbed to raise where it would
+    land): exit 130, the interrupted message (a JSON object with --json), no file."""
+    import ridejax.pareto
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ridejax.pareto, "pareto_front", interrupted)
+    out = tmp_path / "front"
+    rc = cli.main(["pareto", "m151a1", "--terrain", "BUMPS3", "--weights", "1,0",
+                   "--out", str(out), *(["--json"] if as_json else [])])
+    cap = capsys.readouterr()
+    assert rc == 130 and "interrupted" in cap.err
+    if as_json:
+        assert json.loads(cap.out)["interrupted"] is True
+    assert not out.exists() or not any(out.iterdir())
