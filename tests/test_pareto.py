@@ -272,3 +272,36 @@ def test_cli_ctrl_c_writes_nothing(monkeypatch, tmp_path, capsys, as_json):
     if as_json:
         assert json.loads(cap.out)["interrupted"] is True
     assert not out.exists() or not any(out.iterdir())
+
+
+_VALUES = ["nan", "inf", "-inf", "-1", "0", "1e308", "1e-300", "1e6", "x", "", "5", "0.5",
+           "1_0", "1e400", "0x10", "3:1:2", "1,nan", "5,1e6", "1,0.5,0"]
+_OPTIONS = ["--speeds", "--obstacle-heights", "--obstacle-speeds", "--designs", "--weights",
+            "--steps", "--learning-rate"]
+
+
+def test_cli_options_never_a_traceback(monkeypatch, capsys):
+    """Every value of every numeric option: an InputError naming the option (exit 2), or
+    the engine (stubbed) reached with finite numbers."""
+    import math
+
+    import ridejax.pareto
+
+    class Ran(Exception):
+        pass
+
+    def stub(vehicle, terrains, speeds, heights, o_speeds, **kw):
+        for v in [*speeds, *heights, *o_speeds, kw["learning_rate"], kw["steps"],
+                  *kw["weights"]]:
+            assert math.isfinite(float(v))
+        raise Ran
+
+    monkeypatch.setattr(ridejax.pareto, "pareto_front", stub)
+    for opt in _OPTIONS:
+        for val in _VALUES:
+            try:
+                rc = cli.main(["pareto", "m151a1", "--terrain", "BUMPS3", f"{opt}={val}"])
+            except Ran:
+                continue
+            err = capsys.readouterr().err
+            assert rc == 2 and opt in err and "Traceback" not in err, (opt, val, err)
