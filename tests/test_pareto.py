@@ -305,3 +305,23 @@ def test_cli_options_never_a_traceback(monkeypatch, capsys):
                 continue
             err = capsys.readouterr().err
             assert rc == 2 and opt in err and "Traceback" not in err, (opt, val, err)
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(weights=[1.0, 1.5]), "weights"),
+    (dict(n_designs=1), "n_designs"),
+    (dict(obstacle_heights_in=()), "obstacle_heights_in"),
+    (dict(obstacle_heights_in=(6.0, -2.0)), "obstacle_heights_in"),
+    (dict(obstacle_speeds_mph=(0.0,)), "obstacle_speeds_mph"),
+    (dict(speeds_mph=(float("nan"),)), "speeds_mph"),
+    (dict(steps=0), "steps"),
+    (dict(learning_rate=-1.0), "learning_rate"),
+])
+def test_python_call_names_the_bad_argument(kw, field):
+    veh = ridejax.load_vehicle("m151a1")
+    args = dict(terrains=[ridejax.load_terrain("BUMPS3")], progress=False)
+    with pytest.raises(ridejax.InputError) as e:
+        ridejax.pareto_front(veh, **{**args, **kw})
+    assert e.value.field == field
+    with pytest.raises(ridejax.InputError):
+        ridejax.pareto_front(veh, [], progress=False)
