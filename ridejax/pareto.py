@@ -30,11 +30,12 @@ simulation and one reverse pass (the run's own figure: absorbed power for a cour
 smooth peak for an obstacle); the means and the weights are applied outside, so a front
 of other weights (same sizes) reuses the compiled kernel.  Cost: tracing and compiling
 that kernel takes about a minute of CPU on this 2-core box (a ``tune`` kernel costs the
-same); then a step costs K x (runs) simulations and reverse passes.  The epsilon-constraint form (minimise ``f_ride``
-subject to ``f_obs <= eps_k``) reaches non-convex parts of a front that a weighted sum
-misses, but its constraint needs per-design feasibility restoration (as
-:func:`ridejax.speed_tune.tune_for_speed` does for one design) with a different
-active set for every ``eps_k``, which does not batch; the weighted sum does.  What the
+same); then a step costs K x (runs) simulations and reverse passes.  The
+epsilon-constraint form (minimise ``f_ride`` subject to ``f_obs <= eps_k``) reaches
+non-convex parts of a front that a weighted sum misses, but its constraint needs
+per-design feasibility restoration (as :func:`ridejax.speed_tune.tune_for_speed` does
+for one design) with a different active set for every ``eps_k``, which does not batch;
+the weighted sum does.  What the
 weighted sum cannot give: designs on a non-convex stretch of the front, and evenly
 spaced points (the spacing follows the curvature of the front, not the weights).
 
@@ -80,7 +81,7 @@ from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
 from .integrate import DEFAULT_DT, simulate
 from .terrain import Terrain
-from .tune import Bounds, _run_temperatures, default_bounds
+from .tune import Bounds, _run_temperatures, _start_design
 from .vehicle import Vehicle
 
 __all__ = ["ParetoFront", "pareto_front", "non_dominated", "DEFAULT_DESIGNS"]
@@ -524,13 +525,7 @@ def pareto_front(
                  o_speeds, dt)
     n_ride = int(runs.ride.sum())
     space = space if space is not None else DesignSpace.of(vehicle, vary=("damper",))
-    if space.size == 0:
-        raise InputError("at least one design variable", field="space")
-    bounds = bounds if bounds is not None else default_bounds(space, vehicle)
-    p0 = np.asarray(space.vector(vehicle), float)
-    if not bounds.satisfied(p0):
-        raise InputError("an initial design inside its bounds", field="bounds")
-    typ = space.typical_change(vehicle)
+    bounds, p0, typ = _start_design(vehicle, space, bounds)
     # The obstacle rows' temperatures, chosen at the start (the ride rows' are unused:
     # any positive number keeps the unselected branch finite).
     temps = np.where(runs.ride, objectives.DEFAULT_PEAK_TEMPERATURE_G,

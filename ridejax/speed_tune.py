@@ -81,9 +81,9 @@ from .tune import (
     _SPEED_OBJECTIVES,
     Bounds,
     TuneResult,
+    _start_design,
     _tune_ipopt,
     _tune_optax,
-    default_bounds,
 )
 from .vehicle import Vehicle
 
@@ -406,13 +406,7 @@ def tune_for_speed(
     o_speeds = _check_range(np.arange(2.0, 40.5, 2.0) if obstacle_speeds_mph is None
                             else obstacle_speeds_mph, "obstacle_speeds_mph")
     space = space if space is not None else DesignSpace.of(vehicle, vary=("damper",))
-    if space.size == 0:
-        raise InputError("at least one design variable", field="space")
-    bounds = bounds if bounds is not None else default_bounds(space, vehicle)
-    p0 = np.asarray(space.vector(vehicle), float)
-    if not bounds.satisfied(p0):
-        raise InputError("an initial design inside its bounds", field="bounds")
-    typ = space.typical_change(vehicle)
+    bounds, p0, typ = _start_design(vehicle, space, bounds)
 
     prob = _Problem(vehicle, space, terrains, speeds, heights, o_speeds, smoothing=smoothing,
                     dt=dt, xtol_mph=xtol_mph, speed_step=speed_step, limit_w=limit_w,

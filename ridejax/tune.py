@@ -616,6 +616,25 @@ def default_bounds(
 # -- the result -------------------------------------------------------------------------
 
 
+def _start_design(vehicle: Vehicle, space: DesignSpace, bounds: Bounds | None, *,
+                  space_field: str = "space") -> tuple[Bounds, np.ndarray, np.ndarray]:
+    """What every design driver starts from (``tune``, ``tune_for_speed``,
+    ``pareto_front``): the bounds (default :func:`default_bounds`), the starting vector
+    ``p0`` (refused unless inside them) and the typical change of each variable.
+
+    Raises:
+        InputError: an empty design space (field ``space_field``), or a start outside
+            the bounds (field ``bounds``).
+    """
+    if space.size == 0:
+        raise InputError("at least one design variable", field=space_field)
+    bounds = bounds if bounds is not None else default_bounds(space, vehicle)
+    p0 = np.asarray(space.vector(vehicle), float)
+    if not bounds.satisfied(p0):
+        raise InputError("an initial design inside its bounds", field="bounds")
+    return bounds, p0, space.typical_change(vehicle)
+
+
 class TuneHistory(NamedTuple):
     """One row per iterate (the initial design is row 0, the final the last).
 
@@ -771,13 +790,7 @@ def tune(
     check_vehicle(vehicle, "starting vehicle")
     runs = terrains if isinstance(terrains, RunSet) else RunSet.of(
         vehicle, terrains, speeds_mph or (), dt=dt)
-    if space.size == 0:
-        raise InputError("at least one design variable", field="vary")
-    bounds = bounds if bounds is not None else default_bounds(space, vehicle)
-    p0 = np.asarray(space.vector(vehicle), float)
-    if not bounds.satisfied(p0):
-        raise InputError("an initial design inside its bounds", field="bounds")
-    typ = space.typical_change(vehicle)
+    bounds, p0, typ = _start_design(vehicle, space, bounds, space_field="vary")
     name = objective if isinstance(objective, str) else getattr(objective, "__name__", "custom")
     unit = _OBJECTIVE_UNITS.get(name, "")
 

@@ -8,7 +8,6 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
 from helpers import REPO
 from test_appendix_i import REPORT
 

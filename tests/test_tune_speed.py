@@ -266,3 +266,30 @@ def test_ipopt_keeps_the_obstacle_floor(problem):
     assert np.all(res.history_obstacle_mph >= res.obstacle_floor_mph[None, :])
     e1 = prob(np.asarray(space.vector(res.vehicle), float))
     assert res.course_mph_after == pytest.approx(e1.course_mph, abs=1e-6)
+
+
+@pytest.mark.slow  # a one-step tune through the command line (~80 s CPU of compiling)
+def test_cli_tune_for_speed_writes_the_file_it_reports(problem, tmp_path, capsys):
+    """``ridejax tune --maximize limit-speed`` end to end: the file it writes, read back
+    and re-solved by the problem itself (not by the command), has the 6 W and 2.5 g
+    speeds the command reported, and the obstacle floor holds.  Tolerance: the spaced
+    writer keeps 7-8 digits of each breakpoint and the roots stop at 1e-3 mph."""
+    from ridejax.cards import read_vehicle, write_terrain
+
+    veh, space, course, prob, p0, e0 = problem
+    ter = write_terrain(course, tmp_path / "r3.ter")
+    out = tmp_path / "fast.veh"
+    rc = main(["tune", "m151a1", "--maximize", "limit-speed", "--terrain", str(ter),
+               "--obstacle-heights", "6", "--speeds", "4:6:40", "--obstacle-speeds", "2:3:20",
+               "--steps", "1", "--vary", "damper", "--out", str(out), "--json", "--quiet"])
+    assert rc == 0
+    rep = json.loads(capsys.readouterr().out)
+    model = rep["tune_model"]
+    e1 = prob(np.asarray(space.vector(read_vehicle(out)), float))
+    course = model["courses"][0]
+    assert course["limit_speed_mph_before"] == pytest.approx(e0.course_mph[0], abs=2e-3)
+    assert course["limit_speed_mph_after"] == pytest.approx(e1.course_mph[0], abs=2e-3)
+    ob = model["obstacles"][0]
+    assert ob["limit_speed_mph_after"] == pytest.approx(e1.obstacle_mph[0], abs=2e-3)
+    assert ob["limit_speed_mph_after"] >= ob["floor_mph"] - 2e-3
+    assert model["objective_after_mph"] >= model["objective_before_mph"] - 2e-3
