@@ -30,7 +30,8 @@ reused while the crossings stay in their brackets.  Each solved speed is then po
 one Newton step on ``F`` from the values the same kernels return
 (``v - (F(v) - limit) / (dF/dv)``): the surface's root is that of the plain mean, the
 gradient's that of the continuous form, and the polish makes value and gradient belong
-to one function (it moves a speed by ~1e-4 mph).
+to one function (it moves a speed by up to a few hundredths of a mph: 0.02 mph, 3e-4
+relative, measured on a 61-ft course at 71 mph).
 
 Constraints, by method.  ``method="ipopt"``: the obstacle speeds are nonlinear
 constraints with their implicit-function Jacobian, at ``floor + margin_mph`` (IPOPT
