@@ -230,6 +230,48 @@ def _metrics_of(traj: Trajectory) -> dict:
     }
 
 
+def _padded_record(traj: Trajectory) -> Trajectory:
+    """``traj`` with its time axis padded to the next power of two (at least 1024
+    samples): the tail repeats the last sample and is marked invalid, which
+    :func:`ridejax.validate.run_status` and the masked metrics ignore.  An eager record of
+    a new length would compile each of their programs again (~50 programs, ~5 s a run);
+    padded, runs of similar length share them."""
+    n = int(np.asarray(traj.ts).shape[0])
+    size = max(1024, 1 << (n - 1).bit_length())
+
+    def pad(x):
+        x = np.asarray(x)
+        return jnp.asarray(np.concatenate([x, np.repeat(x[-1:], size - n, axis=0)]))
+
+    ts = np.asarray(traj.ts)
+    tail = ts[-1] + traj.dt * np.arange(1, size - n + 1)
+    return eqx.tree_at(
+        lambda t: (t.ts, t.q, t.v, t.a, t.road, t.driver_accel, t.valid), traj,
+        (jnp.asarray(np.concatenate([ts, tail])), *(None if x is None else pad(x) for x in (
+            traj.q, traj.v, traj.a, traj.road, traj.driver_accel)),
+         jnp.asarray(np.concatenate([np.asarray(traj.valid), np.zeros(size - n, bool)]))),
+        is_leaf=lambda x: x is None)
+
+
+def _record_metrics(traj: Trajectory) -> dict:
+    """The ride metrics of an eager record (the reference path's), compiled once per
+    padded size: :func:`_metrics_of`'s figures, the PSD route in NumPy
+    (:func:`ridejax.metrics.psd_route_np`, the same periodogram)."""
+    padded = _padded_record(traj)
+    _validate.check_run(padded)
+    acc, valid, dt = padded.driver_accel, padded.valid, traj.dt
+    area_fps2, power_psd = metrics.psd_route_np(
+        np.asarray(traj.driver_accel)[np.asarray(traj.valid)], dt)
+    return {
+        "peak_g": float(metrics.peak_g(acc, valid)),
+        "peak_g_30hz": float(metrics.peak_g(acc, valid, lowpass_hz=30.0, dt=dt)),
+        "rms_g": float(metrics.rms_g(acc, valid)),
+        "psd_area_g": area_fps2 / G,
+        "absorbed_power_w": float(metrics.absorbed_power_w(acc, dt, valid)),
+        "absorbed_power_psd_w": power_psd,
+    }
+
+
 def ride(
     vehicle: Vehicle,
     terrain: Terrain,
@@ -326,8 +368,7 @@ def ride(
              "absorbed_power_w": streamed["absorbed_power_w"],
              "absorbed_power_psd_w": power_psd}
     else:
-        _validate.check_run(traj)
-        m = _metrics_of(traj)
+        m = _record_metrics(traj)
     return RideResult(
         vehicle=vehicle,
         terrain=terrain,

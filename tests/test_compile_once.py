@@ -54,6 +54,29 @@ def test_second_ride_on_another_course_of_the_same_size_compiles_nothing():
     assert np.isfinite(res.absorbed_power_w)
 
 
+
+def test_reference_record_metrics_compile_once_per_padded_size():
+    """The reference path's record has a new length at every speed: its run checks and
+    metrics go through a record padded to a power of two (an invalid tail), so a second
+    run in the same size class compiles nothing there, and the figures equal the
+    unpadded record's (``run._metrics_of``, the jnp route on the exact length) to
+    1e-12: the tail is masked, the PSD route is the same periodogram in NumPy."""
+    from ridejax.reference import simulate_exact
+    from ridejax.run import _metrics_of, _record_metrics
+
+    road = make_road(VEH, BUMPS)
+    # 13.6 s and 11.4 s: 13 637 and 11 365 samples, both padded to 16 384.
+    runs = [simulate_exact(VEH, road, v * MPH) for v in (10.0, 12.0)]
+    assert len({r.ts.shape[0] for r in runs}) == 2
+    _record_metrics(runs[0])
+    got, n = _compiles(lambda: _record_metrics(runs[1]))
+    assert n == 0, f"the second record's checks and metrics compiled {n} program(s)"
+    want = _metrics_of(runs[1])
+    assert set(got) == set(want)
+    for key, value in want.items():
+        assert got[key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+
+
 def test_eager_simulate_and_simulate_metrics_compile_once():
     road = make_road(VEH, BUMPS)
     ridejax.simulate(VEH, road, 10 * MPH)
