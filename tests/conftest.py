@@ -12,6 +12,14 @@ import ctypes
 import gc
 import os
 
+
+def _add_xla_flag(flag: str) -> None:
+    """``flag`` appended to ``XLA_FLAGS`` unless the user set that option already."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if flag.split("=")[0] not in flags:
+        os.environ["XLA_FLAGS"] = " ".join(filter(None, [flags, flag]))
+
+
 # The tests check what the programs compute, not how fast: XLA's LLVM back end at its
 # lowest optimisation level compiles the same HLO programs faster (XLA time of
 # test_gradients + test_adjoint 221 s -> 171 s; the suite's CPU 1464 s -> 1307 s, both on
@@ -21,9 +29,7 @@ import os
 # anyway (a batch against a run alone, a block kernel against one scan).  Speed is
 # measured by ``ridejax bench``, at XLA's default level.  Set before JAX starts its
 # back end, and inherited by the processes the tests start (the command line, notebooks).
-_O0 = "--xla_backend_optimization_level=0"
-if _O0.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = " ".join(filter(None, [os.environ.get("XLA_FLAGS", ""), _O0]))
+_add_xla_flag("--xla_backend_optimization_level=0")
 
 # For the same reason, XLA:CPU's older (non-MLIR) fusion emitters: the same HLO programs,
 # compiled in about half the CPU time (jeep, 3 000-step run, CPU seconds of
@@ -31,8 +37,9 @@ if _O0.split("=")[0] not in os.environ.get("XLA_FLAGS", ""):
 # rounding (a gradient 1.2e-13 relative).  XLA is retiring that route and a flag it no
 # longer knows aborts the process, so it is used only where a child process started with
 # it runs (asked once per session; the answer is passed on to workers and subprocesses).
-# What users run (the new emitters, XLA's default level) stays covered: the bench test
-# (tests/test_bench.py) starts its processes with XLA's flags as a user has them.
+# What users run (the new emitters, XLA's default level) stays covered: the packaging
+# test (tests/test_packaging.py) runs the Appendix I job from the installed wheel with
+# XLA's own flags and checks it against the report.
 _LEGACY = "--xla_cpu_use_fusion_emitters=false"
 _PROBED = "RIDEJAX_TEST_LEGACY_EMITTERS"
 if _PROBED not in os.environ:
@@ -43,8 +50,8 @@ if _PROBED not in os.environ:
     _ok = subprocess.run([sys.executable, "-c", "import jax; jax.devices('cpu')"], env=_env,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL).returncode == 0
     os.environ[_PROBED] = "1" if _ok else "0"
-if os.environ[_PROBED] == "1" and _LEGACY.split("=")[0] not in os.environ["XLA_FLAGS"]:
-    os.environ["XLA_FLAGS"] = f"{os.environ['XLA_FLAGS']} {_LEGACY}"
+if os.environ[_PROBED] == "1":
+    _add_xla_flag(_LEGACY)
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
