@@ -66,7 +66,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -81,7 +80,7 @@ from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
 from .integrate import DEFAULT_DT, simulate
 from .terrain import Terrain
-from .tune import Bounds, _run_temperatures, _start_design
+from .tune import Bounds, _Progress, _run_temperatures, _start_design
 from .vehicle import Vehicle
 
 __all__ = ["ParetoFront", "pareto_front", "non_dominated", "DEFAULT_DESIGNS"]
@@ -359,45 +358,6 @@ def _nums(a):
 
 def _f(x, width: int = 10) -> str:
     return f"{float(x):{width}.4f}" if math.isfinite(float(x)) else f"{'-':>{width}}"
-
-
-# -- progress ---------------------------------------------------------------------------
-
-
-class _Progress:
-    """tqdm when installed, else a counter on stderr (``\\r`` updates)."""
-
-    def __init__(self, total: int, enabled: bool, desc: str, unit: str):
-        self.total, self.enabled, self.desc, self.k = total, enabled, desc, 0
-        self.bar = None
-        if enabled:
-            try:
-                from tqdm import tqdm  # optional
-
-                self.bar = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr)
-            except ImportError:
-                self.bar = None
-
-    def update(self, text: str = ""):
-        if not self.enabled:
-            return
-        self.k += 1
-        if self.bar is not None:
-            if text:
-                self.bar.set_postfix_str(text)
-            self.bar.update(1)
-        else:
-            sys.stderr.write(f"\r{self.desc}: {self.k}/{self.total}  {text}   ")
-            sys.stderr.flush()
-
-    def close(self):
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.close()
-        else:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 # -- the driver ---------------------------------------------------------------------------

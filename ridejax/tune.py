@@ -613,9 +613,6 @@ def default_bounds(
     return b
 
 
-# -- the result -------------------------------------------------------------------------
-
-
 def _start_design(vehicle: Vehicle, space: DesignSpace, bounds: Bounds | None, *,
                   space_field: str = "space") -> tuple[Bounds, np.ndarray, np.ndarray]:
     """What every design driver starts from (``tune``, ``tune_for_speed``,
@@ -633,6 +630,9 @@ def _start_design(vehicle: Vehicle, space: DesignSpace, bounds: Bounds | None, *
     if not bounds.satisfied(p0):
         raise InputError("an initial design inside its bounds", field="bounds")
     return bounds, p0, space.typical_change(vehicle)
+
+
+# -- the result -------------------------------------------------------------------------
 
 
 class TuneHistory(NamedTuple):
@@ -696,28 +696,30 @@ class TuneResult:
 
 
 class _Progress:
-    """tqdm when installed, else a one-line counter on stderr (``\\r`` updates)."""
+    """One progress line per step of a design driver (``tune``, ``pareto_front``): tqdm
+    (a dependency) when it imports, else a counter on stderr (``\\r`` updates)."""
 
-    def __init__(self, total: int, enabled: bool, unit: str):
-        self.total, self.enabled, self.unit = total, enabled, unit
+    def __init__(self, total: int, enabled: bool, desc: str = "tune", unit: str = "step"):
+        self.total, self.enabled, self.desc, self.unit, self.k = total, enabled, desc, unit, 0
         self.bar = None
         if enabled:
             try:
                 from tqdm import tqdm  # optional
 
-                self.bar = tqdm(total=total, desc="tune", unit="step", file=sys.stderr)
+                self.bar = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr)
             except ImportError:
                 self.bar = None
 
-    def update(self, k: int, f: float, g: float):
+    def update(self, text: str = ""):
         if not self.enabled:
             return
-        text = f"objective {f:.6g} {self.unit}, |grad| {g:.3g}"
+        self.k += 1
         if self.bar is not None:
-            self.bar.set_postfix_str(text)
+            if text:
+                self.bar.set_postfix_str(text)
             self.bar.update(1)
         else:
-            sys.stderr.write(f"\rtune: step {k}/{self.total}  {text}   ")
+            sys.stderr.write(f"\r{self.desc}: {self.unit} {self.k}/{self.total}  {text}   ")
             sys.stderr.flush()
 
     def close(self):
@@ -847,7 +849,7 @@ def _tune_optax(vehicle, space, bounds, vg_np, typ, p0, steps, opt, name, unit, 
     state = opt.init(jnp.zeros_like(jnp.asarray(p0)))
     rows_f, rows_g, rows_p, rows_t = [], [], [], []
     t0 = time.perf_counter()
-    bar = _Progress(steps, progress, unit)
+    bar = _Progress(steps, progress)
     p = p0
     try:
         for k in range(steps + 1):
@@ -864,7 +866,7 @@ def _tune_optax(vehicle, space, bounds, vg_np, typ, p0, steps, opt, name, unit, 
             if callback is not None:
                 callback(k, p.copy(), val)
             if k > 0:
-                bar.update(k, val, rows_g[-1])
+                bar.update(f"objective {val:.6g} {unit}, |grad| {rows_g[-1]:.3g}")
             if k == steps:
                 break
             z = jnp.asarray((p - p0) / typ)
@@ -912,7 +914,7 @@ def _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, max_iter, name, unit, pr
             evaluated[key] = (val, g * typ)
         return evaluated[key]
 
-    bar = _Progress(max_iter, progress, unit)
+    bar = _Progress(max_iter, progress)
 
     def record(z):
         z = np.asarray(z, float).ravel()
@@ -925,7 +927,7 @@ def _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, max_iter, name, unit, pr
         if callback is not None:
             callback(len(rows_f) - 1, p.copy(), val)
         if len(rows_f) > 1:
-            bar.update(len(rows_f) - 1, val, rows_g[-1])
+            bar.update(f"objective {val:.6g} {unit}, |grad| {rows_g[-1]:.3g}")
         return p
 
     obj = _FnCallback("ridejax_objective", n, 1, lambda z: np.array([at(z)[0]]),
