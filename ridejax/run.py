@@ -214,22 +214,6 @@ class RideResult(eqx.Module):
         return "\n".join(lines)
 
 
-def _metrics_of(traj: Trajectory) -> dict:
-    valid = np.asarray(traj.valid)
-    n = int(valid.sum())
-    acc = jnp.asarray(traj.driver_accel)
-    a_valid = acc[:n]
-    dt = traj.dt
-    return {
-        "peak_g": float(metrics.peak_g(acc, traj.valid)),
-        "peak_g_30hz": float(metrics.peak_g(acc, traj.valid, lowpass_hz=30.0, dt=dt)),
-        "rms_g": float(metrics.rms_g(acc, traj.valid)),
-        "psd_area_g": float(metrics.psd_area(a_valid / G, dt)),
-        "absorbed_power_w": float(metrics.absorbed_power_w(acc, dt, traj.valid)),
-        "absorbed_power_psd_w": float(metrics.absorbed_power_psd_w(a_valid, dt)),
-    }
-
-
 def _padded_record(traj: Trajectory) -> Trajectory:
     """``traj`` with its time axis padded to the next power of two (at least 1024
     samples): the tail repeats the last sample and is marked invalid, which
@@ -254,9 +238,10 @@ def _padded_record(traj: Trajectory) -> Trajectory:
 
 
 def _record_metrics(traj: Trajectory) -> dict:
-    """The ride metrics of an eager record (the reference path's), compiled once per
-    padded size: :func:`_metrics_of`'s figures, the PSD route in NumPy
-    (:func:`ridejax.metrics.psd_route_np`, the same periodogram)."""
+    """Run check and ride metrics of an eager record (the reference path's), compiled
+    once per padded size: the masked metrics of :mod:`ridejax.metrics` on the padded
+    record, the PSD route in NumPy (:func:`ridejax.metrics.psd_route_np`, the same
+    periodogram) on its valid samples."""
     padded = _padded_record(traj)
     _validate.check_run(padded)
     acc, valid, dt = padded.driver_accel, padded.valid, traj.dt

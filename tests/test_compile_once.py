@@ -58,11 +58,13 @@ def test_second_ride_on_another_course_of_the_same_size_compiles_nothing():
 def test_reference_record_metrics_compile_once_per_padded_size():
     """The reference path's record has a new length at every speed: its run checks and
     metrics go through a record padded to a power of two (an invalid tail), so a second
-    run in the same size class compiles nothing there, and the figures equal the
-    unpadded record's (``run._metrics_of``, the jnp route on the exact length) to
-    1e-12: the tail is masked, the PSD route is the same periodogram in NumPy."""
+    run in the same size class compiles nothing there, and the figures equal those of
+    the unpadded record (the jnp metrics on its exact length, computed here) to 1e-12:
+    the tail is masked, the PSD route is the same periodogram in NumPy."""
+    from ridejax import metrics
     from ridejax.reference import simulate_exact
-    from ridejax.run import _metrics_of, _record_metrics
+    from ridejax.run import _record_metrics
+    from ridejax.units import G
 
     road = make_road(VEH, BUMPS)
     # 13.6 s and 11.4 s: 13 637 and 11 365 samples, both padded to 16 384.
@@ -71,7 +73,17 @@ def test_reference_record_metrics_compile_once_per_padded_size():
     _record_metrics(runs[0])
     got, n = _compiles(lambda: _record_metrics(runs[1]))
     assert n == 0, f"the second record's checks and metrics compiled {n} program(s)"
-    want = _metrics_of(runs[1])
+    r = runs[1]
+    acc, valid = r.driver_accel, r.valid
+    a_valid = acc[: int(np.asarray(valid).sum())]
+    want = {
+        "peak_g": float(metrics.peak_g(acc, valid)),
+        "peak_g_30hz": float(metrics.peak_g(acc, valid, lowpass_hz=30.0, dt=r.dt)),
+        "rms_g": float(metrics.rms_g(acc, valid)),
+        "psd_area_g": float(metrics.psd_area(a_valid / G, r.dt)),
+        "absorbed_power_w": float(metrics.absorbed_power_w(acc, r.dt, valid)),
+        "absorbed_power_psd_w": float(metrics.absorbed_power_psd_w(a_valid, r.dt)),
+    }
     assert set(got) == set(want)
     for key, value in want.items():
         assert got[key] == pytest.approx(value, rel=1e-12, abs=1e-15), key
