@@ -572,8 +572,7 @@ def pareto_front(
         values = np.stack([h_r[-1], h_o[-1]], axis=1)
         start = np.array(scale)
     nd = non_dominated(values)
-    start_dominated = bool(np.any(np.all(values <= start, axis=1)
-                                  & np.any(values < start, axis=1)))
+    start_dominated = not bool(non_dominated(np.vstack([values, start]))[-1])
     names = tuple(t.name or t.label or f"course {i + 1}" for i, t in enumerate(terrains))
     return ParetoFront(
         vehicle_name=str(getattr(vehicle, "name", "") or ""), initial=vehicle,
