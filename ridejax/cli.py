@@ -3,7 +3,9 @@
 ``ridejax ride`` (BVRIDE), ``ridejax catalog`` (Appendix IV); the other programs are
 added as their modules land in :mod:`ridejax.commands`.  Bad input is reported in one
 or two lines naming the file, card and field, with exit status 2; a run that diverged,
-exit status 3; Ctrl-C, 130; anything else (a bug) in one line with exit status 1.
+exit status 3; processes of a ``--distributed`` run that could not start together or
+lost one another (:mod:`ridejax.distributed`), exit status 4, naming the process; Ctrl-C,
+130; anything else (a bug) in one line with exit status 1.
 Warnings are printed one per line.  ``--debug`` shows the tracebacks instead.
 At start-up the command line sets XLA:CPU's loop option
 (:func:`ridejax.xla_options.use_fast_cpu_loops`: ~10x a single run's speed, no number
@@ -151,6 +153,10 @@ def main(argv: list[str] | None = None, *, command_line: bool = False) -> int:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2
     except Exception as e:
+        failed = _distributed_failure(e)
+        if failed is not None and not args.debug:
+            print(f"{prog}: error: {failed}", file=sys.stderr)
+            return 4
         # A bug, not bad input: one line for users; the traceback with --debug, and
         # always under pytest or RIDEJAX_DEBUG=1 so that tests see the real failure.
         if args.debug or os.environ.get("RIDEJAX_DEBUG") or "PYTEST_CURRENT_TEST" in os.environ:
@@ -159,6 +165,21 @@ def main(argv: list[str] | None = None, *, command_line: bool = False) -> int:
         print(f"{prog}: internal error: {type(e).__name__}: {text} "
               "(run with --debug for details)", file=sys.stderr)
         return 1
+
+
+def _distributed_failure(e: BaseException) -> str | None:
+    """The message for ``e`` if it ended a run across processes, else None."""
+    if "jax" not in sys.modules:
+        return None
+    from .distributed import DistributedError, failure_message, is_distributed
+
+    if isinstance(e, DistributedError):
+        return str(e)
+    import jax
+
+    if is_distributed() and isinstance(e, jax.errors.JaxRuntimeError):
+        return failure_message(e)
+    return None
 
 
 def _keep_interrupts() -> None:
@@ -209,6 +230,14 @@ def _one_line_warnings(prog: str):
     return show
 
 
+def _joined() -> bool:
+    if "jax" not in sys.modules:
+        return False
+    from .distributed import is_distributed
+
+    return is_distributed()
+
+
 def entry() -> None:
     """The ``ridejax`` console script: the process's XLA settings, then :func:`main`.
 
@@ -236,6 +265,12 @@ def entry() -> None:
     except BrokenPipeError:
         _quiet_stdout()
         status = 141
+    if status not in (0, 130) and _joined():
+        # A --distributed run that failed: JAX's exit would wait for the other processes
+        # at a shutdown barrier (one of them may be dead); everything is said: leave.
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        os._exit(status)
     if status == 130:
         # An interrupted computation may still be running on XLA's own threads; the
         # interpreter's teardown (freeing the runtime under them) then died by SIGSEGV in

@@ -24,10 +24,14 @@ flat batch of ``(road, speed)`` pairs.  How runs of different lengths share a ba
   ``"batch"``); the chunk size is a multiple of the device count.  One code path serves
   1 or N devices; the tests check that two forced CPU devices
   (``XLA_FLAGS=--xla_force_host_platform_device_count=2``) give the numbers of one.
-  Multi-host (untested here): call ``jax.distributed.initialize()`` in every process
-  before anything else touches JAX; ``jax.devices()`` then lists every host's devices
-  and the same code shards the batch over all of them (each process must run the same
-  sweep, with the same arguments, as JAX's multi-controller model requires).
+  Several processes (one or more hosts): :func:`ridejax.distributed.initialize` in
+  every process before anything else touches JAX; ``jax.devices()`` then lists every
+  process's devices and the same code shards the batch over all of them: every process
+  builds the same full chunk (each must run the same sweep with the same arguments, as
+  JAX's multi-controller model requires), ``device_put`` keeps each process's slice, and
+  each chunk's metrics are gathered back to every process
+  (:func:`ridejax.distributed.to_host`).  ``tests/test_distributed.py`` checks that 2
+  and 3 processes give the numbers of one.
 
 Metrics per run (:func:`ride_metrics`): time-domain absorbed power (W), raw peak g,
 peak g after the 30 Hz low-pass (NRMM), RMS g and the run length (s).  With the default
@@ -54,6 +58,7 @@ import numpy as np
 
 from . import metrics
 from ._aot import kept
+from .distributed import to_host
 from .dynamics import EXACT, Smoothing, n_dof
 from .equilibrium import solve_static
 from .errors import InputError
@@ -520,13 +525,14 @@ class Plan:
         for k in range(self.n_chunks(total)):
             # The last chunk is padded by repeating its final run: one shape for all.
             idx = order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]
-            res = self._chunk(ti[idx], v[idx], chunk_steps[k])
+            # Read back whole: gathered from every process when sharded across them.
+            res = to_host(self._chunk(ti[idx], v[idx], chunk_steps[k]))
             n_keep = min(c, total - k * c)
             dest = idx[:n_keep]
             for name, val in res.items():
                 if name not in out:
                     out[name] = np.full(total, np.nan)
-                out[name][dest] = np.asarray(val)[:n_keep]
+                out[name][dest] = val[:n_keep]
             self.executed_steps += c * int(chunk_steps[k])
             self.runs_made += n_keep
             if on_chunk is not None:

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["add_force", "guard", "vehicle_file", "terrain_files"]
+__all__ = ["add_force", "guard", "vehicle_file", "terrain_files", "add_distributed",
+           "start_distributed"]
 
 
 def add_force(p, what: str = "output files") -> None:
@@ -272,3 +273,126 @@ def units_phrase(units: str) -> str:
     """Which units a table of breakpoints is in, in words (see :func:`shown_unit`)."""
     return ("the BCRET cards' (in, in/s, lb/in, lb-s/in)" if units == "in"
             else "the model's (ft, ft/s, lb/ft, lb-s/ft)")
+
+
+# -- several processes (ridejax.distributed) ---------------------------------------------
+
+_CLUSTER_OPTIONS = (("--coordinator", "coordinator"), ("--num-processes", "num_processes"),
+                    ("--process-id", "process_id"),
+                    ("--distributed-timeout", "distributed_timeout"))
+
+
+def add_distributed(p) -> None:
+    """The options of a command that can run across processes (:func:`start_distributed`)."""
+    from ..distributed import (DEFAULT_TIMEOUT_S, ENV_COORDINATOR, ENV_NUM_PROCESSES,
+                               ENV_PROCESS_ID, ENV_TIMEOUT)
+
+    g = p.add_argument_group(
+        "several processes", "run the same command, with the same arguments and files, in "
+        "every process; the runs are split over every process's devices and process 0 "
+        "alone prints and writes (README: several processes)")
+    g.add_argument("--distributed", action="store_true",
+                   help="join the other processes (jax.distributed): the cluster from the "
+                        "options below, else their environment variables, else JAX's "
+                        "detection (SLURM, Open MPI)")
+    g.add_argument("--coordinator", metavar="HOST:PORT",
+                   help=f"process 0's host and a free port, the same in every process "
+                        f"(else ${ENV_COORDINATOR})")
+    g.add_argument("--num-processes", metavar="N",
+                   help=f"how many processes (else ${ENV_NUM_PROCESSES})")
+    g.add_argument("--process-id", metavar="I",
+                   help=f"this process's id, 0 to N-1; 0 prints and writes (else "
+                        f"${ENV_PROCESS_ID})")
+    g.add_argument("--distributed-timeout", metavar="S",
+                   help=f"seconds to wait for the coordinator at start, and after which a "
+                        f"silent process is taken for dead (else ${ENV_TIMEOUT}, else "
+                        f"{DEFAULT_TIMEOUT_S})")
+
+
+def start_distributed(args, outputs=("out",)):
+    """Join the other processes if ``--distributed``; first thing in ``run(args)``.
+
+    In a process other than 0: standard output goes nowhere (Python's and the C++
+    libraries'), error lines are prefixed ``process I:``, warnings are not shown (process
+    0 shows them), and the files named by ``outputs`` (attributes of ``args``) are
+    written to a private temporary folder, removed at exit, so that the command runs
+    unchanged and only process 0 writes the user's files.  In process 0, what the C++
+    libraries print on standard output (gloo's connection lines) goes to standard error,
+    so that ``--json`` stays JSON.
+
+    Returns:
+        The :class:`ridejax.distributed.Cluster`, or None without ``--distributed``.
+    """
+    from ..errors import InputError
+
+    if not getattr(args, "distributed", False):
+        for flag, attr in _CLUSTER_OPTIONS:
+            if getattr(args, attr, None) is not None:
+                raise InputError(f"--distributed with {flag} ({flag} describes the cluster "
+                                 "a --distributed run joins)", field=flag,
+                                 value=getattr(args, attr))
+        return None
+    from ..distributed import initialize
+
+    cluster = initialize(args.coordinator, args.num_processes, args.process_id,
+                         timeout_s=args.distributed_timeout)
+    if cluster.num_processes > 1:
+        _route_output(cluster.process_id, args, outputs)
+    return cluster
+
+
+class _Prefixed:
+    """A text stream that starts every line with ``prefix`` (and is never a terminal)."""
+
+    def __init__(self, stream, prefix: str):
+        self._stream, self._prefix, self._at_start = stream, prefix, True
+
+    def write(self, text: str) -> int:
+        out = []
+        for part in text.splitlines(keepends=True):
+            if self._at_start:
+                out.append(self._prefix)
+            out.append(part)
+            self._at_start = part.endswith("\n")
+        self._stream.write("".join(out))
+        return len(text)
+
+    def isatty(self) -> bool:
+        return False
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _route_output(process_id: int, args, outputs) -> None:
+    import atexit
+    import os
+    import shutil
+    import sys
+    import tempfile
+    import warnings
+
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = None  # not a real file (a captured stream): leave the descriptors alone
+    if process_id == 0:
+        if fd is not None:
+            kept = os.dup(fd)
+            os.dup2(sys.stderr.fileno(), fd)
+            sys.stdout = open(kept, "w", encoding=sys.stdout.encoding,  # noqa: SIM115
+                              errors=sys.stdout.errors, closefd=True)
+        return
+    devnull = open(os.devnull, "w")  # noqa: SIM115
+    if fd is not None:
+        os.dup2(devnull.fileno(), fd)
+    sys.stdout = devnull
+    sys.stderr = _Prefixed(sys.stderr, f"process {process_id}: ")
+    warnings.simplefilter("ignore")
+    folder = tempfile.mkdtemp(prefix=f"ridejax-process-{process_id}-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    for attr in outputs:
+        path = getattr(args, attr, None)
+        if path:
+            setattr(args, attr, os.path.join(folder, os.path.basename(os.fspath(path))))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 
-from ._shared import add_units, shown_unit, units_phrase
+from ._shared import add_distributed, add_units, shown_unit, start_distributed, units_phrase
 
 HELP = ("derivatives of absorbed power and peak g with respect to every spring and damper "
         "breakpoint and end slope, ranked by effect; with --terrain ... --speeds ... "
@@ -66,6 +66,7 @@ def add_parser(sub):
     add_units(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object keyed by wheel, curve and breakpoint")
+    add_distributed(p)
     return p
 
 
@@ -102,6 +103,10 @@ def run(args) -> int:
     from ..tune import sensitivities
     from ._shared import load_terrain, load_vehicle, number, run_steps
 
+    if args.distributed and args.limit is None and not args.terrains:
+        raise InputError("--distributed with the surface gradient (--terrain ... --limit): "
+                         "one run's sensitivity is not split", field="--distributed")
+    start_distributed(args, outputs=())  # before anything computes
     vehicle = load_vehicle(args.vehicle)
     if args.limit is not None or args.terrains:
         return _run_surface(args, vehicle)

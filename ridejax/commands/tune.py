@@ -6,10 +6,12 @@ import json
 import math
 
 from ._shared import (
+    add_distributed,
     add_force,
     add_units,
     guard,
     shown_unit,
+    start_distributed,
     terrain_files,
     units_phrase,
     vehicle_file,
@@ -67,6 +69,7 @@ def add_parser(sub):
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     add_units(p)
     add_force(p, "the --out vehicle file")
+    add_distributed(p)
     return p
 
 
@@ -90,6 +93,7 @@ def run(args) -> int:
     from ..tune import tune
     from ._shared import load_terrain, load_vehicle, number, run_steps
 
+    start_distributed(args, outputs=("out",))  # before anything computes
     guard(args, {"--out": args.out},
           [vehicle_file(args.vehicle), *(f for t in args.terrain for f in terrain_files(t))])
     speed_opts = _speed_options(args)

@@ -1,0 +1,294 @@
+"""Several processes, one study: JAX's multi-controller runtime for sweeps and surfaces.
+
+Every process runs the same command (or script) with the same arguments and files;
+:func:`initialize` joins them into one JAX runtime (``jax.distributed.initialize``)
+before anything starts JAX's backend.  ``jax.devices()`` then lists every process's
+devices, and :mod:`ridejax.sweep` lays each chunk's batch axis over all of them (one
+1-D mesh, axis ``"batch"``): every process builds the same full chunk from the same
+inputs, ``jax.device_put`` onto the global ``NamedSharding`` keeps each process's own
+slice (no data is sent), each device runs its runs, and the chunk's metrics are gathered
+to every process (:func:`to_host`, ``multihost_utils.process_allgather``) so that every
+process takes the same next decision (chunk order, refinement brackets).  Process 0
+(:func:`is_main`) alone prints and writes; the command line silences the others'
+standard output and prefixes their error lines with their process id.
+
+Where the cluster comes from, first found first used, per value:
+
+1. the arguments (``--coordinator HOST:PORT --num-processes N --process-id I``);
+2. the environment: :data:`ENV_COORDINATOR`, :data:`ENV_NUM_PROCESSES`,
+   :data:`ENV_PROCESS_ID` (and JAX's own ``JAX_COORDINATOR_ADDRESS``);
+3. JAX's detection of the cluster it runs in (SLURM, Open MPI, Cloud TPU).
+
+On CPU the cross-process collectives are gloo's (``jax_cpu_collectives_implementation``),
+chosen here.  Needs jax and jaxlib 0.4.34 or later (gloo collectives on CPU); tested
+with 0.10.2.
+
+Faults end the job in bounded time: when the processes have not all joined within
+``timeout_s`` (default :data:`DEFAULT_TIMEOUT_S`, or :data:`ENV_TIMEOUT`), each waiting
+process prints one line naming itself, the coordinator and whether it answered, and
+exits with status 4 (JAX's own wait would end the process from C++ with a fatal log, so
+:func:`initialize` ends it first, from a watchdog thread); a process that
+dies mid-run breaks the others' next collective (an error naming this process, see
+:func:`failure_message`), and one that stops answering is declared dead by JAX's
+heartbeat after ``timeout_s`` (JAX then ends every process, naming the silent task).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import threading
+from dataclasses import dataclass
+
+from .errors import InputError, RidejaxError
+
+__all__ = ["ENV_COORDINATOR", "ENV_NUM_PROCESSES", "ENV_PROCESS_ID", "ENV_TIMEOUT",
+           "DEFAULT_TIMEOUT_S", "Cluster", "DistributedError", "initialize", "is_main",
+           "is_distributed", "process_label", "to_host", "failure_message"]
+
+ENV_COORDINATOR = "RIDEJAX_COORDINATOR"
+"""Environment variable: the coordinator's ``HOST:PORT`` (process 0's host)."""
+
+ENV_NUM_PROCESSES = "RIDEJAX_NUM_PROCESSES"
+"""Environment variable: how many processes take part."""
+
+ENV_PROCESS_ID = "RIDEJAX_PROCESS_ID"
+"""Environment variable: this process's id, 0 to ``N - 1``."""
+
+ENV_TIMEOUT = "RIDEJAX_DISTRIBUTED_TIMEOUT"
+"""Environment variable: seconds to wait for the others (see :func:`initialize`)."""
+
+DEFAULT_TIMEOUT_S = 60
+"""Seconds a process waits for the coordinator at start, and after which a silent
+process is declared dead during the run."""
+
+
+class DistributedError(RidejaxError):
+    """The processes could not start together, or lost one another mid-run."""
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """Where this process stands: ``process_id`` of ``num_processes``, its devices
+    (``local_devices``) of every process's (``devices``)."""
+
+    process_id: int
+    num_processes: int
+    local_devices: int
+    devices: int
+
+    @property
+    def is_main(self) -> bool:
+        return self.process_id == 0
+
+
+def _resolve_int(value, env: str, option: str, what: str, low: int) -> int | None:
+    src = value if value is not None else os.environ.get(env)
+    if src is None or (isinstance(src, str) and not src.strip()):
+        return None
+    field = option if value is not None else env
+    try:
+        f = float(src)
+        ok = f == int(f)
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok or int(f) < low:
+        raise InputError(f"{what}: a whole number >= {low}", field=field, value=src)
+    return int(f)
+
+
+def _check_address(text: str, field: str) -> str:
+    host, sep, port = str(text).strip().rpartition(":")
+    try:
+        p = int(port)
+    except ValueError:
+        p = -1
+    if not sep or not host or not 0 < p < 65536:
+        raise InputError("the coordinator as HOST:PORT (process 0's host name or address "
+                         "and a free port 1-65535, the same on every process)",
+                         field=field, value=text)
+    return f"{host}:{p}"
+
+
+def _timeout(timeout_s) -> int:
+    src = timeout_s if timeout_s is not None else os.environ.get(ENV_TIMEOUT)
+    if src is None:
+        return DEFAULT_TIMEOUT_S
+    field = "--distributed-timeout" if timeout_s is not None else ENV_TIMEOUT
+    try:
+        t = float(src)
+    except (TypeError, ValueError):
+        t = float("nan")
+    if not (t >= 1 and t < 1e6):
+        raise InputError("seconds to wait for the other processes, a number >= 1",
+                         field=field, value=src)
+    return int(round(t))
+
+
+def _here() -> Cluster:
+    import jax
+
+    return Cluster(jax.process_index(), jax.process_count(), len(jax.local_devices()),
+                   len(jax.devices()))
+
+
+def initialize(coordinator: str | None = None, num_processes: int | None = None,
+               process_id: int | None = None, *, timeout_s: float | None = None) -> Cluster:
+    """Join this process to the others (``jax.distributed.initialize``); before any JAX
+    computation in the process.
+
+    Args:
+        coordinator: process 0's ``HOST:PORT`` (it serves the coordination there); else
+            :data:`ENV_COORDINATOR`, else JAX's detection.
+        num_processes: how many processes; else :data:`ENV_NUM_PROCESSES`, else detected.
+        process_id: this process's id, ``0 <= id < num_processes``; else
+            :data:`ENV_PROCESS_ID`, else detected (SLURM's ``SLURM_PROCID``, ...).
+        timeout_s: seconds to wait for the coordinator at start, and after which a
+            process that stopped sending heartbeats is declared dead; else
+            :data:`ENV_TIMEOUT`, else :data:`DEFAULT_TIMEOUT_S`.
+
+    Returns:
+        The :class:`Cluster` (called again in a process already joined: the same, no
+        new join).
+
+    Raises:
+        InputError: a value out of range or unreadable, named by option or variable.
+        DistributedError: JAX already started here alone, no cluster found, or the
+            coordinator not reached in time (naming this process and the address).
+    """
+    import jax
+
+    from .xla_options import _backend_started
+
+    if jax.distributed.is_initialized():
+        return _here()
+    addr_src = coordinator if coordinator is not None else os.environ.get(ENV_COORDINATOR)
+    addr = None if not addr_src else _check_address(
+        addr_src, "--coordinator" if coordinator is not None else ENV_COORDINATOR)
+    n = _resolve_int(num_processes, ENV_NUM_PROCESSES, "--num-processes",
+                     "the number of processes", 1)
+    i = _resolve_int(process_id, ENV_PROCESS_ID, "--process-id", "this process's id", 0)
+    if n is not None and i is not None and i >= n:
+        raise InputError(f"a process id from 0 to {n - 1} (--num-processes is {n})",
+                         field="--process-id" if process_id is not None else ENV_PROCESS_ID,
+                         value=i)
+    timeout = _timeout(timeout_s)
+    if _backend_started():
+        raise DistributedError("ridejax.distributed.initialize() must run before JAX's "
+                               "first computation in the process (JAX already started here "
+                               "as a single process); call it first")
+    # CPU collectives across processes: gloo (read when the CPU client is made).
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    who = f"process {i} of {n}" if i is not None and n is not None else "this process"
+    # JAX's own wait ends the process from C++ (a fatal log, no Python exception); a
+    # watchdog a little earlier says why in one line, naming this process, and exits.
+    watchdog = threading.Timer(timeout, _join_timed_out, (who, addr, n, timeout))
+    watchdog.daemon = True
+    watchdog.start()
+    try:
+        jax.distributed.initialize(addr, n, i, initialization_timeout=timeout + 5,
+                                   heartbeat_timeout_seconds=timeout,
+                                   shutdown_timeout_seconds=timeout)
+    except ValueError as e:
+        missing = [o for o, v in (("--coordinator HOST:PORT", addr),
+                                  ("--num-processes N", n), ("--process-id I", i))
+                   if v is None]
+        raise InputError("a cluster JAX detects (SLURM, Open MPI) or every one of "
+                         f"--coordinator, --num-processes, --process-id (or {ENV_COORDINATOR}, "
+                         f"{ENV_NUM_PROCESSES}, {ENV_PROCESS_ID}); missing: "
+                         f"{', '.join(missing) or '?'} ({' '.join(str(e).split())})",
+                         field="--distributed") from None
+    except Exception as e:  # jaxlib's runtime error, where JAX raises one
+        _shutdown_quietly()
+        raise DistributedError(f"{who} could not join the coordinator {addr or '(detected)'}: "
+                               f"{_first_line(e)}") from None
+    finally:
+        watchdog.cancel()
+    return _here()
+
+
+def _reachable(addr: str | None) -> bool:
+    if addr is None:
+        return False
+    host, _, port = addr.rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=2):
+            return True
+    except OSError:
+        return False
+
+
+def _join_timed_out(who: str, addr: str | None, n: int | None, timeout: int) -> None:
+    """The processes did not all join in time: one line on stderr, exit status 4."""
+    if _reachable(addr):
+        why = (f"the coordinator {addr} answers but not all {n or '?'} processes joined "
+               "(is every process started, with the same --num-processes and its own "
+               "--process-id?)")
+    else:
+        why = (f"could not reach the coordinator {addr or '(detected)'} (is process 0 "
+               "running there, with the same --num-processes, and is the port open?)")
+    with contextlib.suppress(OSError):
+        os.write(2, f"ridejax: error: {who}: no cluster within {timeout} s: {why}\n".encode())
+    os._exit(4)
+
+
+def _shutdown_quietly() -> None:
+    import jax
+
+    with contextlib.suppress(Exception):
+        jax.distributed.shutdown()
+
+
+def _first_line(e: BaseException, limit: int = 300) -> str:
+    text = " ".join(str(e).split())
+    return text[:limit] + ("..." if len(text) > limit else "")
+
+
+def is_distributed() -> bool:
+    """Whether this process was joined to others by :func:`initialize` (or by JAX)."""
+    import jax
+
+    return jax.distributed.is_initialized()
+
+
+def is_main() -> bool:
+    """Whether this process prints and writes: process 0 (always, in a single process)."""
+    import jax
+
+    return not is_distributed() or jax.process_index() == 0
+
+
+def process_label() -> str:
+    """``"process I of N"`` (for messages)."""
+    import jax
+
+    return f"process {jax.process_index()} of {jax.process_count()}"
+
+
+def to_host(tree):
+    """Every array leaf of ``tree`` as a NumPy array of its global value.
+
+    A leaf this process holds whole (one process, or replicated) is read directly;
+    one sharded across processes is gathered from all of them
+    (``multihost_utils.process_allgather``: a collective, so every process must call
+    this on the same arrays in the same order).
+    """
+    import jax
+    import numpy as np
+
+    def one(x):
+        if not isinstance(x, jax.Array) or x.is_fully_addressable or x.is_fully_replicated:
+            return np.asarray(x)
+        from jax.experimental import multihost_utils
+
+        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+    return jax.tree.map(one, tree)
+
+
+def failure_message(e: BaseException) -> str:
+    """What to say when a run across processes broke (``e``: JAX's runtime error)."""
+    return (f"{process_label()}: the run across processes failed: another process died or "
+            f"stopped answering (see its own messages; JAX names a silent one as a task "
+            f"number = process id): {_first_line(e)}")

@@ -1,0 +1,261 @@
+"""Several processes on this machine give the numbers of one (ridejax.distributed).
+
+Each case starts N processes of the same command (``ridejax surface ... --distributed``
+through ``ridejax.cli.main``, then the gradient of the mean absorbed power of a batch
+sharded across the processes with respect to its speeds, through
+``ridejax.sweep.batched_metrics``) with a
+coordinator on localhost at a free port, and compares process 0's outputs with the same
+worker run as one process holding as many CPU devices as the N processes hold together.
+Tolerance 1e-12 (relative, float64): each device runs the same per-device program on the
+same runs in both cases (the chunk size depends on the global device count only), so the
+numbers agree to rounding; the sweep's own tests hold a run in a batch to a run alone at
+1e-12 too.  Every child is started in its own process group and killed (group and all)
+when the test ends, passes or fails, and every wait has a timeout.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ridejax.cards import write_terrain
+from ridejax.roughness import random_profile
+
+# The worker: the surface command (metrics grid, refined 4 W speeds) and then, in the same
+# joined runtime, the gradient of the mean absorbed power of 6 runs sharded across the
+# processes with respect to their speeds (reverse mode through the sharded batch).  Process 0 writes grad.json; the command writes surface.json.
+_WORKER = textwrap.dedent("""
+    import json, sys
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+    import ridejax
+    from ridejax.cli import main
+    from ridejax.distributed import is_main, to_host
+    from ridejax.sweep import batch_steps, batched_metrics, prepare_roads, stack_roads
+    from ridejax.units import MPH
+
+    out, terrains, cluster = sys.argv[1], sys.argv[2].split(","), sys.argv[3:]
+    rc = main(["surface", "m151a1", "--terrain", *terrains, "--speeds", "10,20,30,40",
+               "--power-limit", "4", "--xtol", "0.01", "--no-progress", "--json",
+               "--out", f"{out}/surface.json", *cluster])
+    if rc:
+        sys.exit(rc)
+    veh = ridejax.load_vehicle("m151a1")
+    roads = prepare_roads(veh, [ridejax.load_terrain(t) for t in terrains])
+    stacked = stack_roads(roads + roads)
+    v = np.repeat([15.0, 25.0], len(roads)) * MPH
+    n = batch_steps(veh, roads, v.min())
+
+    def mean_power(speeds):
+        return batched_metrics(veh, stacked, speeds, n_steps=n)["absorbed_power_w"].mean()
+
+    # Jitted, numpy in: every process passes the same value (a process's own jax array
+    # would have to be sent to the others' devices).  The gradient is sharded like v.
+    p, g = to_host(jax.jit(jax.value_and_grad(mean_power))(v))
+    print("gradient done", file=sys.stderr)
+    if is_main():
+        with open(f"{out}/grad.json", "w") as f:
+            json.dump({"power": float(p), "grad": g.tolist(),
+                       "devices": len(jax.devices())}, f)
+""")
+
+TIMEOUT_S = 240  # per case; a healthy 2-process case takes about a minute on 2 cores
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def _env(devices: int) -> dict:
+    env = dict(os.environ)
+    flags = " ".join(p for p in env.get("XLA_FLAGS", "").split()
+                     if not p.startswith("--xla_force_host_platform_device_count"))
+    env["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={devices}".strip()
+    env["RIDEJAX_FAST_CPU_LOOPS"] = "0"
+    env.pop("PYTEST_CURRENT_TEST", None)  # the command's own messages, not tracebacks
+    for k in ("RIDEJAX_COORDINATOR", "RIDEJAX_NUM_PROCESSES", "RIDEJAX_PROCESS_ID"):
+        env.pop(k, None)
+    return env
+
+
+@contextlib.contextmanager
+def _started(cmds, env, cwd):
+    """Start every command (own process group); kill every group on the way out."""
+    procs = []
+    try:
+        for cmd in cmds:
+            procs.append(subprocess.Popen(cmd, env=env, cwd=cwd, stdout=subprocess.PIPE,
+                                          stderr=subprocess.PIPE, text=True,
+                                          start_new_session=True))
+        yield procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.pid, signal.SIGKILL)
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.communicate(timeout=10)
+
+
+def _finish(procs, timeout_s):
+    """``[(rc, out, err)]``; a process still running at the deadline fails the test."""
+    deadline = time.monotonic() + timeout_s
+    res = []
+    for i, p in enumerate(procs):
+        try:
+            out, err = p.communicate(timeout=max(1.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"process {i} still running after {timeout_s} s")
+        res.append((p.returncode, out, err))
+    return res
+
+
+def _cluster(n, i, port, timeout=30):
+    return ["--distributed", "--coordinator", f"localhost:{port}", "--num-processes",
+            str(n), "--process-id", str(i), "--distributed-timeout", str(timeout)]
+
+
+@pytest.fixture(scope="module")
+def courses(tmp_path_factory):
+    """Three short random courses (81 ft), as files for the command line."""
+    folder = tmp_path_factory.mktemp("courses")
+    paths = []
+    for k, rms in enumerate((1.5, 2.0, 2.5)):
+        paths.append(str(write_terrain(random_profile(rms, seed=k + 1, n_points=81),
+                                       folder / f"C{k}.ter")))
+    return ",".join(paths)
+
+
+def _single_and_many(tmp_path, courses, n_proc, dev_each):
+    """The worker as one process (n_proc * dev_each devices) and as n_proc processes,
+    run side by side; returns (single outputs, many outputs, per-process results)."""
+    one, many = tmp_path / "one", tmp_path / "many"
+    one.mkdir()
+    many.mkdir()
+    port = _free_port()
+    py = [sys.executable, "-c", _WORKER]
+    with _started([py + [str(one), courses]], _env(n_proc * dev_each), tmp_path) as ref, \
+            _started([py + [str(many), courses, *_cluster(n_proc, i, port)]
+                      for i in range(n_proc)], _env(dev_each), tmp_path) as procs:
+        res = _finish(procs, TIMEOUT_S)
+        (rc1, out1, err1), = _finish(ref, TIMEOUT_S)
+    assert rc1 == 0, err1[-3000:]
+    for i, (rc, _, err) in enumerate(res):
+        assert rc == 0, f"process {i}: {err[-3000:]}"
+
+    def read(folder):
+        return (json.loads((folder / "surface.json").read_text()),
+                json.loads((folder / "grad.json").read_text()))
+
+    return read(one), read(many), res, out1
+
+
+def _check_equal(single, multi, n_devices):
+    (s1, g1), (s2, g2) = single, multi
+    assert g1["devices"] == g2["devices"] == n_devices
+    r1, r2 = s1["terrains"]["rows"], s2["terrains"]["rows"]
+    assert s2["terrains"]["devices"] == n_devices
+    for metric in ("absorbed_power_w", "peak_g", "peak_g_30hz", "rms_g"):
+        grid1 = np.array([r[metric] for r in r1], float)
+        grid2 = np.array([r[metric] for r in r2], float)
+        assert grid1.shape == (3, 4) and np.all(np.isfinite(grid1))
+        np.testing.assert_allclose(grid2, grid1, rtol=1e-12, atol=0, err_msg=metric)
+    v1 = np.array([r["limit_speed_mph"] for r in r1], float)
+    v2 = np.array([r["limit_speed_mph"] for r in r2], float)
+    assert [r["limit_status"] for r in r1] == ["reached"] * 3  # refined, inside the grid
+    np.testing.assert_allclose(v2, v1, rtol=1e-12, atol=0)
+    grad1, grad2 = np.asarray(g1["grad"], float), np.asarray(g2["grad"], float)
+    assert grad1.shape == (6,) and np.all(grad1 != 0.0)
+    np.testing.assert_allclose(g2["power"], g1["power"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(grad2, grad1, rtol=1e-12, atol=0)
+
+
+def test_two_processes_equal_one(tmp_path, courses):
+    single, multi, res, out1 = _single_and_many(tmp_path, courses, 2, 1)
+    _check_equal(single, multi, 2)
+    # Process 0 prints the command's JSON (nothing else on stdout); process 1 nothing.
+    (_, out0, _), (_, out_1, err_1) = res
+    assert json.loads(out0)["vehicle"] == json.loads(out1)["vehicle"]
+    assert out_1 == ""
+    assert "gradient done" in err_1
+
+
+@pytest.mark.slow
+def test_three_processes_two_devices_each_equal_one(tmp_path, courses):
+    single, multi, _, _ = _single_and_many(tmp_path, courses, 3, 2)
+    _check_equal(single, multi, 6)
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "ridejax.cli", *args]
+
+
+def test_unreachable_coordinator_ends_in_bounded_time(tmp_path):
+    port = _free_port()  # nobody listens there: process 1 waits for a process 0 never started
+    t0 = time.monotonic()
+    with _started([_cli("surface", "m151a1", "--terrain", "ROUND6", "--speeds", "10,20",
+                        "--no-cache", *_cluster(2, 1, port, timeout=3))],
+                  _env(1), tmp_path) as procs:
+        (rc, out, err), = _finish(procs, 60)
+    assert time.monotonic() - t0 < 45
+    assert rc == 4, err[-2000:]
+    assert out == ""
+    assert (f"ridejax: error: process 1 of 2: no cluster within 3 s: could not reach the "
+            f"coordinator localhost:{port}") in err
+
+
+_DEAD_PEER = textwrap.dedent("""
+    import pathlib, sys, time
+    from ridejax import distributed
+    from ridejax.cli import main
+
+    folder, i, port = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+    cluster = ["--distributed", "--coordinator", f"localhost:{port}", "--num-processes", "2",
+               "--process-id", str(i), "--distributed-timeout", "5"]
+    distributed.initialize(f"localhost:{port}", 2, i, timeout_s=5)
+    pathlib.Path(folder, f"joined-{i}").touch()
+    if i == 1:
+        time.sleep(600)  # killed by the test
+    sys.exit(main(["surface", "m151a1", "--terrain", "ROUND6", "--speeds", "5:1:40",
+                   "--no-progress", *cluster]))
+""")
+
+
+def test_dead_peer_ends_the_job_in_bounded_time(tmp_path):
+    """Process 1 is killed once both have joined; process 0 ends within the timeout with
+    a message naming a process, never a hang."""
+    port = _free_port()
+    t0 = time.monotonic()
+    with _started([[sys.executable, "-c", _DEAD_PEER, str(tmp_path), str(i), str(port)]
+                   for i in range(2)], _env(1), tmp_path) as procs:
+        while not all((tmp_path / f"joined-{i}").exists() for i in range(2)):
+            assert time.monotonic() - t0 < 60 and procs[0].poll() is None, \
+                procs[0].communicate()[1][-3000:]
+            time.sleep(0.2)
+        os.killpg(procs[1].pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        (rc, out, err), _ = _finish(procs, 60)
+    assert time.monotonic() - t_kill < 40
+    assert rc != 0
+    # Either process 0's next collective failed (our line, naming it), or JAX's heartbeat
+    # declared process 1 dead first (its fatal log names the task: the process id).
+    ours = "ridejax surface: error: process 0 of 2: the run across processes failed" in err
+    jaxs = re.search(r"stopped sending heartbeats\):\s*1\b", err) is not None
+    assert ours or jaxs, err[-3000:]
+    assert out == ""
