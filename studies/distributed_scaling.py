@@ -1,14 +1,17 @@
 """1 -> 2 process scaling of a distributed surface on this machine, in one run.
 
 Runs the same speed-limit surface (:func:`ridejax.speed_limit.speed_limit_surface`) as
-one process with one CPU device and as two processes with one device each (localhost
-coordinator, a free port, :func:`ridejax.distributed.initialize`).  Each process solves
+one process with one CPU device, as two processes with one device each (localhost
+coordinator, a free port, :func:`ridejax.distributed.initialize`), and, for comparison,
+as one process with two devices.  Each process solves
 the surface twice and times the second solve (same shapes: no tracing or compiling, so
 what is timed is the grid and its refinement, with the per-chunk gather across
 processes); the first solve compiles.  Prints both times, their ratio (the speed-up), and
 the load average, because on a shared box the other processes' load is part of what was
-measured.  Checks that both layouts give the same limit speeds (1e-9 relative: the chunks
-are cut differently for 1 and 2 devices; each run's numbers are the run's own).
+measured.  Checks that the layouts give the same limit speeds within the refinement's
+tolerance (1e-3 mph: the chunks are cut differently for 1 and 2 devices, and a run whose
+RK4 stage lands on a table point can differ by ~1e-5 between batches, which can move
+the refinement's path).
 
     python studies/distributed_scaling.py [--speeds 2:1:31] [--terrain terrains/random]
 """
@@ -62,10 +65,10 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
-def _run(n_proc: int, args, out: Path) -> dict:
+def _run(n_proc: int, args, out: Path, devices: int = 1) -> dict:
     flags = [p for p in os.environ.get("XLA_FLAGS", "").split() if "device_count" not in p]
     env = dict(os.environ, XLA_FLAGS=" ".join(
-        [*flags, "--xla_force_host_platform_device_count=1"]))
+        [*flags, f"--xla_force_host_platform_device_count={devices}"]))
     port = _port()
     procs = []
     try:
@@ -94,19 +97,21 @@ def main() -> None:
     args = ap.parse_args()
     res = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for n in (1, 2):
-            res[n] = r = _run(n, args, Path(tmp, f"out{n}.json"))
-            print(f"{n} process(es), {r['devices']} device(s): {r['runs']} runs, surface "
-                  f"(grid and refinement, compiled) {r['wall_s']:.2f} s", flush=True)
-    a, b = res[1]["limits"], res[2]["limits"]
-    diff = max((abs(x - y) / abs(x) if math.isfinite(x) and x
-                else float(not (x == y or (math.isnan(x) and math.isnan(y)))))
-               for x, y in zip(a, b, strict=True))
-    print(f"speed-up 1 -> 2 processes: {res[1]['wall_s'] / res[2]['wall_s']:.2f} x; limit "
-          f"speeds equal to {diff:.1e} (relative); load average {os.getloadavg()[0]:.2f} "
-          f"on {os.cpu_count()} CPUs")
-    if diff > 1e-9:
-        raise SystemExit("the two layouts gave different limit speeds")
+        for key, n, d in (("1x1", 1, 1), ("2x1", 2, 1), ("1x2", 1, 2)):
+            res[key] = r = _run(n, args, Path(tmp, f"out{key}.json"), d)
+            print(f"{n} process(es) x {d} device(s): {r['runs']} runs in {r['chunks']} "
+                  f"chunk(s) of {r['chunk_size']}, {r['refine_runs']} refinement runs; "
+                  f"surface (grid and refinement, compiled) {r['wall_s']:.2f} s", flush=True)
+    diff = max(abs(x - y) if math.isfinite(x) or math.isfinite(y) else 0.0
+               for k in ("2x1", "1x2")
+               for x, y in zip(res["1x1"]["limits"], res[k]["limits"], strict=True))
+    print(f"speed-up 1 -> 2 processes: {res['1x1']['wall_s'] / res['2x1']['wall_s']:.2f} x "
+          f"(1 -> 2 devices in one process, for comparison: "
+          f"{res['1x1']['wall_s'] / res['1x2']['wall_s']:.2f} x); limit speeds agree to "
+          f"{diff:.1e} mph (refinement tolerance 1e-3); load average "
+          f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
+    if not diff <= 1e-3:
+        raise SystemExit("the layouts gave different limit speeds")
 
 
 if __name__ == "__main__":

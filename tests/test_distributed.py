@@ -25,7 +25,6 @@ import subprocess
 import sys
 import textwrap
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,7 +34,8 @@ from ridejax.roughness import random_profile
 
 # The worker: the surface command (metrics grid, refined 4 W speeds) and then, in the same
 # joined runtime, the gradient of the mean absorbed power of 6 runs sharded across the
-# processes with respect to their speeds (reverse mode through the sharded batch).  Process 0 writes grad.json; the command writes surface.json.
+# processes with respect to their speeds (reverse mode through the sharded batch).
+# Process 0 writes grad.json; the command writes surface.json.
 _WORKER = textwrap.dedent("""
     import json, sys
     import jax
@@ -259,3 +259,29 @@ def test_dead_peer_ends_the_job_in_bounded_time(tmp_path):
     jaxs = re.search(r"stopped sending heartbeats\):\s*1\b", err) is not None
     assert ours or jaxs, err[-3000:]
     assert out == ""
+
+
+@pytest.mark.parametrize("args, env, said", [
+    (["--coordinator", "localhost:1"], {}, "field --coordinator = 'localhost:1': expected "
+     "--distributed with --coordinator"),
+    (["--distributed", "--coordinator", "nohost"], {}, "field --coordinator = 'nohost': "
+     "expected the coordinator as HOST:PORT"),
+    (["--distributed", "--coordinator", "localhost:1", "--num-processes", "2",
+      "--process-id", "2"], {}, "field --process-id = 2: expected a process id from 0 to 1"),
+    (["--distributed", "--num-processes", "0"], {}, "field --num-processes = '0': expected "
+     "the number of processes: a whole number >= 1"),
+    (["--distributed"], {"RIDEJAX_PROCESS_ID": "one"}, "field RIDEJAX_PROCESS_ID = 'one': "
+     "expected this process's id: a whole number >= 0"),
+    (["--distributed", "--coordinator", "localhost:1", "--distributed-timeout", "0"], {},
+     "field --distributed-timeout = '0': expected seconds to wait"),
+])
+def test_bad_cluster_options_are_refused_naming_the_option(args, env, said, monkeypatch,
+                                                           capsys):
+    from ridejax.cli import main
+
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    for cmd in (["surface", "m151a1"], ["tune", "m151a1", "--terrain", "ROUND6", "--out",
+                                        "x.veh"]):
+        assert main([*cmd, *args]) == 2
+        assert said in capsys.readouterr().err

@@ -284,8 +284,13 @@ _CLUSTER_OPTIONS = (("--coordinator", "coordinator"), ("--num-processes", "num_p
 
 def add_distributed(p) -> None:
     """The options of a command that can run across processes (:func:`start_distributed`)."""
-    from ..distributed import (DEFAULT_TIMEOUT_S, ENV_COORDINATOR, ENV_NUM_PROCESSES,
-                               ENV_PROCESS_ID, ENV_TIMEOUT)
+    from ..distributed import (
+        DEFAULT_TIMEOUT_S,
+        ENV_COORDINATOR,
+        ENV_NUM_PROCESSES,
+        ENV_PROCESS_ID,
+        ENV_TIMEOUT,
+    )
 
     g = p.add_argument_group(
         "several processes", "run the same command, with the same arguments and files, in "

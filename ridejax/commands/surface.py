@@ -5,8 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from ._shared import (add_distributed, add_force, guard, start_distributed, terrain_files,
-                      vehicle_file)
+from ._shared import add_force, guard, terrain_files, vehicle_file
 
 HELP = "ride-limiting speeds: absorbed power on a speed x terrain grid (6 W), peak g " \
        "over obstacles (2.5 g)"
@@ -90,6 +89,8 @@ def add_parser(sub):
                    help="no estimate or progress bar on stderr (they are shown only when "
                         "stderr is a terminal)")
     add_force(p, "the --out and --plot files")
+    from ._shared import add_distributed
+
     add_distributed(p)
     return p
 
@@ -276,6 +277,8 @@ def _batch_note(surface) -> str:
 
 
 def run(args) -> int:
+    from ._shared import start_distributed
+
     start_distributed(args, outputs=("out", "plot"))  # before anything computes
     import time
 
