@@ -45,7 +45,7 @@ from .errors import InputError, RidejaxError
 
 __all__ = ["ENV_COORDINATOR", "ENV_NUM_PROCESSES", "ENV_PROCESS_ID", "ENV_TIMEOUT",
            "DEFAULT_TIMEOUT_S", "Cluster", "DistributedError", "initialize", "is_main",
-           "is_distributed", "process_label", "to_host", "failure_message"]
+           "is_distributed", "process_label", "put", "to_host", "failure_message"]
 
 ENV_COORDINATOR = "RIDEJAX_COORDINATOR"
 """Environment variable: the coordinator's ``HOST:PORT`` (process 0's host)."""
@@ -153,9 +153,15 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
         new join).
 
     Raises:
-        InputError: a value out of range or unreadable, named by option or variable.
-        DistributedError: JAX already started here alone, no cluster found, or the
-            coordinator not reached in time (naming this process and the address).
+        InputError: a value out of range or unreadable, named by option or variable, or
+            no cluster given or detected.
+        DistributedError: JAX already started here as a single process, or JAX's join
+            raised.
+
+    When the processes have not all joined within ``timeout_s`` the process does not
+    return: it prints one line on stderr (``ridejax: error: process I of N: no cluster
+    within T s: ...``, saying whether the coordinator answered) and exits with status 4,
+    ahead of JAX's own wait, which would end it from C++ with a fatal log.
     """
     import jax
 
@@ -266,25 +272,51 @@ def process_label() -> str:
     return f"process {jax.process_index()} of {jax.process_count()}"
 
 
+def put(tree, sharding):
+    """``jax.device_put(tree, sharding)`` for host (NumPy) leaves, cheap across processes.
+
+    Within one process it is ``device_put`` itself.  With a sharding that spans
+    processes, each leaf (the same value in every process) is made with
+    ``jax.make_array_from_callback`` from this process's own slices: nothing is sent or
+    compared, where ``device_put`` there costs about 10 ms a leaf (2 processes, this
+    machine), which a chunk of a sweep pays for each of its 7 leaves.
+    """
+    import jax
+    import numpy as np
+
+    if sharding.is_fully_addressable:
+        return jax.device_put(tree, sharding)
+
+    def one(x):
+        a = np.asarray(x)
+        return jax.make_array_from_callback(a.shape, sharding, lambda index: a[index])
+
+    return jax.tree.map(one, tree)
+
+
 def to_host(tree):
     """Every array leaf of ``tree`` as a NumPy array of its global value.
 
-    A leaf this process holds whole (one process, or replicated) is read directly;
-    one sharded across processes is gathered from all of them
+    A leaf this process holds whole (one process, or replicated) is read directly; the
+    leaves sharded across processes are gathered from all of them in one call
     (``multihost_utils.process_allgather``: a collective, so every process must call
     this on the same arrays in the same order).
     """
     import jax
     import numpy as np
 
-    def one(x):
-        if not isinstance(x, jax.Array) or x.is_fully_addressable or x.is_fully_replicated:
-            return np.asarray(x)
+    leaves, treedef = jax.tree.flatten(tree)
+    spread = [k for k, x in enumerate(leaves) if isinstance(x, jax.Array)
+              and not (x.is_fully_addressable or x.is_fully_replicated)]
+    out = [np.asarray(x) for x in leaves] if not spread else list(leaves)
+    if spread:
         from jax.experimental import multihost_utils
 
-        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
-
-    return jax.tree.map(one, tree)
+        got = multihost_utils.process_allgather([leaves[k] for k in spread], tiled=True)
+        for k, g in zip(spread, got, strict=True):
+            out[k] = g
+        out = [np.asarray(x) for x in out]
+    return jax.tree.unflatten(treedef, out)
 
 
 def failure_message(e: BaseException) -> str:

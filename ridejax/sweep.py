@@ -58,7 +58,7 @@ import numpy as np
 
 from . import metrics
 from ._aot import kept
-from .distributed import to_host
+from .distributed import put, to_host
 from .dynamics import EXACT, Smoothing, n_dof
 from .equilibrium import solve_static
 from .errors import InputError
@@ -473,10 +473,10 @@ class Plan:
 
     def _chunk(self, sel, speeds_ftps, n):
         """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``."""
-        roads = jax.device_put(jax.tree.map(lambda x: x[sel], self._host), self._shard)
-        speeds = jax.device_put(np.asarray(speeds_ftps, float), self._shard)
+        roads = put(jax.tree.map(lambda x: x[sel], self._host), self._shard)
+        speeds = put(np.asarray(speeds_ftps, float), self._shard)
         if self.runtime_steps:
-            steps = jax.device_put(np.int32(n), self._repl)
+            steps = put(np.int32(n), self._repl)
             return _streaming_kernel(self._vehicle, roads, speeds, steps, self.dt,
                                      self.smoothing, self._static)
         return _kernel(self._vehicle, roads, speeds, self.dt, int(n), self.smoothing,
