@@ -285,3 +285,11 @@ def test_bad_cluster_options_are_refused_naming_the_option(args, env, said, monk
                                         "x.veh"]):
         assert main([*cmd, *args]) == 2
         assert said in capsys.readouterr().err
+
+
+def test_sensitivity_splits_only_its_surface(capsys):
+    from ridejax.cli import main
+
+    assert main(["sensitivity", "m151a1", "BUMPS3", "--distributed"]) == 2
+    assert ("field --distributed: expected --distributed with the surface gradient "
+            "(--terrain ... --limit)") in capsys.readouterr().err
