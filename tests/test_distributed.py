@@ -206,18 +206,24 @@ def _cli(*args):
     return [sys.executable, "-m", "ridejax.cli", *args]
 
 
-def test_unreachable_coordinator_ends_in_bounded_time(tmp_path):
-    port = _free_port()  # nobody listens there: process 1 waits for a process 0 never started
+def test_a_cluster_that_never_forms_ends_in_bounded_time(tmp_path):
+    """Process 1 of a job whose process 0 never started (nobody listens at its port), and
+    process 0 of a job whose process 1 never started: each ends after the timeout, with
+    one line naming itself and what it waited for, exit status 4."""
+    lonely, nobody = _free_port(), _free_port()
+    cmd = _cli("surface", "m151a1", "--terrain", "ROUND6", "--speeds", "10,20", "--no-cache")
     t0 = time.monotonic()
-    with _started([_cli("surface", "m151a1", "--terrain", "ROUND6", "--speeds", "10,20",
-                        "--no-cache", *_cluster(2, 1, port, timeout=3))],
+    with _started([cmd + _cluster(2, 1, nobody, timeout=3), cmd + _cluster(2, 0, lonely,
+                                                                          timeout=3)],
                   _env(1), tmp_path) as procs:
-        (rc, out, err), = _finish(procs, 60)
+        (rc1, out1, err1), (rc0, out0, err0) = _finish(procs, 60)
     assert time.monotonic() - t0 < 45
-    assert rc == 4, err[-2000:]
-    assert out == ""
+    assert (rc1, out1) == (4, ""), err1[-2000:]
     assert (f"ridejax: error: process 1 of 2: no cluster within 3 s: could not reach the "
-            f"coordinator localhost:{port}") in err
+            f"coordinator localhost:{nobody}") in err1
+    assert (rc0, out0) == (4, ""), err0[-2000:]
+    assert (f"ridejax: error: process 0 of 2: no cluster within 3 s: the coordinator "
+            f"localhost:{lonely} answers but not all 2 processes joined") in err0
 
 
 _DEAD_PEER = textwrap.dedent("""
