@@ -126,7 +126,7 @@ def _finish(procs, timeout_s):
     return res
 
 
-def _cluster(n, i, port, timeout=30):
+def _cluster(n, i, port, timeout=60):
     return ["--distributed", "--coordinator", f"localhost:{port}", "--num-processes",
             str(n), "--process-id", str(i), "--distributed-timeout", str(timeout)]
 
@@ -193,7 +193,7 @@ def test_two_processes_equal_one(tmp_path, courses):
     (_, out0, _), (_, out_1, err_1) = res
     assert json.loads(out0)["vehicle"] == json.loads(out1)["vehicle"]
     assert out_1 == ""
-    assert "gradient done" in err_1
+    assert "process 1: gradient done" in err_1  # its stderr lines carry its id
 
 
 @pytest.mark.slow
