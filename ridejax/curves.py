@@ -39,14 +39,26 @@ def smooth_ramp(u: ArrayLike, width: float) -> Array:
 
     The blend is ``(u + width)^2 / (4 width)`` on ``[-width, width]``: value and slope
     match the exact ramp at both ends, the largest error is ``width / 4`` at ``u = 0``.
-    ``width`` is a Python float (static): 0 selects the exact, kinked ramp.
+    ``width`` is a Python float (static): 0 selects the exact, kinked ramp.  A traced
+    (array) width selects at run time, so that one program serves exact and smoothed
+    curves (the static solve, :func:`ridejax.equilibrium.solve_static`): at 0 it gives
+    ``max(u, 0)`` itself, above 0 the same blend.
     """
     u = jnp.asarray(u)
+    if not _is_static(width):
+        w = jnp.asarray(width, dtype=u.dtype)
+        ws = jnp.where(w > 0.0, w, 1.0)  # no 0/0 on the branch not taken
+        blend = jnp.where(u <= -ws, 0.0, jnp.where(u >= ws, u, (u + ws) ** 2 / (4.0 * ws)))
+        return jnp.where(w > 0.0, blend, jnp.maximum(u, 0.0))
     if width == 0.0:
         return jnp.maximum(u, 0.0)
     w = float(width)
     inner = (u + w) ** 2 / (4.0 * w)
     return jnp.where(u <= -w, 0.0, jnp.where(u >= w, u, inner))
+
+
+def _is_static(width) -> bool:
+    return isinstance(width, (int, float))
 
 
 def ramp(u: ArrayLike) -> Array:
@@ -57,6 +69,11 @@ def ramp(u: ArrayLike) -> Array:
 def smooth_step(u: ArrayLike, width: float) -> Array:
     """Heaviside step ``u > 0``, or the slope of :func:`smooth_ramp` when ``width > 0``."""
     u = jnp.asarray(u)
+    if not _is_static(width):
+        w = jnp.asarray(width, dtype=u.dtype)
+        ws = jnp.where(w > 0.0, w, 1.0)
+        return jnp.where(w > 0.0, jnp.clip((u + ws) / (2.0 * ws), 0.0, 1.0),
+                         jnp.where(u > 0.0, 1.0, 0.0))
     if width == 0.0:
         return jnp.where(u > 0.0, 1.0, 0.0)
     w = float(width)

@@ -48,9 +48,11 @@ import dataclasses
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from ._aot import kept
+from .curves import _is_static
 from .dynamics import (
     EXACT,
     JaxOps,
@@ -127,7 +129,9 @@ def _kinks(vehicle: Vehicle, ops: JaxOps):
     """
     n = vehicle.n_wheels
     width = ops.smoothing.deflection
-    offsets = (0.0,) if width == 0.0 else (-width, width)
+    # A traced width (the shared static program) always spreads; at 0 the two ends
+    # coincide, which adds repeated samples and changes no bracket.
+    offsets = (0.0,) if _is_static(width) and width == 0.0 else (-width, width)
     spread = lambda x: jnp.concatenate([x + o for o in offsets])  # noqa: E731
     rows = [spread(w.spring.x) for w in vehicle.wheels]
     rows += [spread(jnp.concatenate([jnp.zeros(1), w.tire_spring.x])) for w in vehicle.wheels]
@@ -306,8 +310,8 @@ def static_equilibrium(
 
 
 @kept
-def _solved(vehicle: Vehicle, smoothing: Smoothing):
-    return static_equilibrium(vehicle, JaxOps(smoothing))
+def _solved(vehicle: Vehicle, widths):
+    return static_equilibrium(vehicle, JaxOps(Smoothing(*(widths[i] for i in range(3)))))
 
 
 def solve_static(vehicle: Vehicle, smoothing: Smoothing = EXACT):
@@ -316,12 +320,15 @@ def solve_static(vehicle: Vehicle, smoothing: Smoothing = EXACT):
     The loading search is most of what compiling a run costs (~4 s of XLA time for the
     jeep, growing with the wheel count); inside every kernel that solved it, it was
     compiled again.  Eager callers (the validation, the levelling, eager runs, sweeps)
-    take the state from here instead: one program per vehicle structure and smoothing
-    (labels stripped, kept on disk with the compilation cache), and the kernels take
+    take the state from here instead: one program per vehicle structure, exact and
+    smoothed alike (the widths are data; labels stripped; kept on disk with the
+    compilation cache), and the kernels take
     ``(q, residual)`` as data.  No gradient flows through the result; under a trace
     (a vehicle being differentiated or batched) call :func:`static_equilibrium`.
 
     Returns:
         ``(q0, residual)`` as :func:`static_equilibrium`: ``(ndof,)`` ft/rad and lb.
     """
-    return _solved(physics_only(vehicle), smoothing)
+    # The widths are data, so exact and smoothed curves share the program.
+    widths = np.array([smoothing.deflection, smoothing.rate, smoothing.force], float)
+    return _solved(physics_only(vehicle), widths)

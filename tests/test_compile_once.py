@@ -55,6 +55,33 @@ def test_second_ride_on_another_course_of_the_same_size_compiles_nothing():
 
 
 
+def test_exact_and_smoothed_static_solves_share_one_program():
+    """The static solve is the largest program a first run compiles; validation solves
+    it with the exact curves, a sweep or a tune with the smoothed ones.  The widths are
+    data of one program, so the second smoothing compiles nothing, and each state equals
+    the solve traced with its widths as constants (the kernels' own path under a trace),
+    to float64 rounding."""
+    import jax
+
+    from ridejax.dynamics import DEFAULT_SMOOTHING, EXACT, JaxOps
+    from ridejax.equilibrium import solve_static, static_equilibrium
+    from ridejax.vehicle import physics_only
+
+    veh = physics_only(ridejax.load_vehicle("tracked6"))
+    solve_static(veh, EXACT)
+    for sm in (DEFAULT_SMOOTHING, EXACT):
+        (q, res), n = _compiles(lambda sm=sm: solve_static(veh, sm))
+        assert n == 0, f"{sm}: {n} program(s)"
+        q_ref, res_ref = jax.jit(lambda v, sm=sm: static_equilibrium(v, JaxOps(sm)))(veh)
+        # 1e-12 ft: rounding of a solve whose state is ~1 ft (measured equal bitwise).
+        np.testing.assert_allclose(np.asarray(q), np.asarray(q_ref), rtol=0, atol=1e-12)
+        assert abs(float(res) - float(res_ref)) <= 1e-9  # lb, of a ~5 000 lb vehicle
+    # The two smoothings' states differ (the smoothed curves are not the exact ones).
+    q_e = np.asarray(solve_static(veh, EXACT)[0])
+    q_s = np.asarray(solve_static(veh, DEFAULT_SMOOTHING)[0])
+    assert np.max(np.abs(q_e - q_s)) > 0.0
+
+
 def test_reference_record_metrics_compile_once_per_padded_size():
     """The reference path's record has a new length at every speed: its run checks and
     metrics go through a record padded to a power of two (an invalid tail), so a second
