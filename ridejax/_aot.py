@@ -108,9 +108,32 @@ def _load_or_export(fun, key: str, static, treedef, leaves):
     return exp
 
 
-def kept(fun):
-    """``equinox.filter_jit(fun)``, with its traced form kept on disk (see the module)."""
-    jitted = eqx.filter_jit(fun)
+def kept(fun=None, *, once: bool = False):
+    """``equinox.filter_jit(fun)``, with its traced form kept on disk (see the module).
+
+    ``once=True`` marks a program that runs once per vehicle or call (the static solve,
+    the validation's linearisation): it is compiled for compile speed
+    (:func:`ridejax.xla_options.quick_compile_options`).  Use as ``@kept`` or
+    ``@kept(once=True)``.
+    """
+    if fun is None:
+        return functools.partial(kept, once=once)
+    options = [None]
+
+    def compiler_options():
+        if options[0] is None:
+            from .xla_options import quick_compile_options
+
+            options[0] = quick_compile_options() if once else {}
+        return options[0]
+
+    jitted_by = {}
+
+    def jitted(*args):
+        # Built at the first call: the options are asked of the running backend.
+        if "f" not in jitted_by:
+            jitted_by["f"] = eqx.filter_jit(fun, compiler_options=compiler_options() or None)
+        return jitted_by["f"](*args)
 
     @functools.wraps(fun)
     def call(*args):
@@ -128,7 +151,8 @@ def kept(fun):
         if run is None:
             key = _key(fun, static, treedef, leaves)
             try:
-                run = jax.jit(_load_or_export(fun, key, static, treedef, leaves).call)
+                run = jax.jit(_load_or_export(fun, key, static, treedef, leaves).call,
+                              compiler_options=compiler_options() or None)
             except Exception:  # e.g. a tree jax.export cannot describe: the plain path
                 run = lambda *xs: jitted(*eqx.combine(  # noqa: E731
                     jax.tree.unflatten(treedef, list(xs)), static))

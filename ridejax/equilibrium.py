@@ -309,7 +309,7 @@ def static_equilibrium(
     return q0, res
 
 
-@kept
+@kept(once=True)
 def _solved(vehicle: Vehicle, widths):
     return static_equilibrium(vehicle, JaxOps(Smoothing(*(widths[i] for i in range(3)))))
 

@@ -373,7 +373,7 @@ BLOCK_STEPS = 4096
 """Steps per call of the eager block kernel (:func:`_simulate_eager`)."""
 
 
-@kept
+@kept(once=True)
 def _start(vehicle: Vehicle, road: Road, speed, dt: float, smoothing: Smoothing, static):
     run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
     return run.carry, run.static

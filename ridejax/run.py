@@ -45,7 +45,7 @@ from .vehicle import Vehicle, physics_only
 
 __all__ = ["RideResult", "ride", "load_vehicle", "record_items", "save_record", "load_record"]
 
-@kept
+@kept(once=True)
 def _start(vehicle: Vehicle, road: Road, speed, static, dt: float, smoothing: Smoothing):
     run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
     return run.carry, run.static, RideAccumulator.of(run, dt).init()

@@ -254,7 +254,7 @@ def _stiffest(vehicle: Vehicle) -> Vehicle:
     return dataclasses.replace(vehicle, wheels=wheels)
 
 
-@kept
+@kept(once=True)
 def _linearise(vehicle: Vehicle, q0):
     """Deflections at the static state ``q0`` and the Jacobians of the vector field.
 

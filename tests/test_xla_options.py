@@ -50,3 +50,50 @@ def test_set_before_the_backend_starts_and_refused_after():
                       "--xla_force_host_platform_device_count=3")
     assert out[1] == "3"
     assert out[2] == "False False 2"
+
+
+def test_quick_compile_drops_an_option_this_xla_does_not_know(monkeypatch):
+    """XLA is retiring the older CPU emitters: once it no longer knows the option, the
+    one-shot programs must still compile (without it), not fail the run."""
+    from ridejax import xla_options
+
+    monkeypatch.setattr(xla_options, "QUICK_COMPILE_OPTIONS",
+                        {"xla_backend_optimization_level": 0, "xla_no_such_option": True})
+    monkeypatch.setattr(xla_options, "_QUICK", [])
+    assert xla_options.quick_compile_options() == {"xla_backend_optimization_level": 0}
+    monkeypatch.setattr(xla_options, "_QUICK", [])
+    monkeypatch.setenv("RIDEJAX_QUICK_COMPILE", "0")
+    assert xla_options.quick_compile_options() == {}
+
+
+def test_quick_compiled_static_solve_equals_the_default_compile():
+    """The static solve compiled for compile speed gives the state compiled at XLA's
+    defaults (set explicitly per program: the test session's XLA_FLAGS lower them), to
+    float64 rounding: the options change how XLA compiles, not the arithmetic."""
+    import equinox as eqx
+    import jax
+    import numpy as np
+
+    import ridejax
+    from ridejax.dynamics import DEFAULT_SMOOTHING, JaxOps
+    from ridejax.equilibrium import static_equilibrium
+    from ridejax.vehicle import physics_only
+    from ridejax.xla_options import quick_compile_options
+
+    quick = quick_compile_options()
+    assert quick.get("xla_backend_optimization_level") == 0
+    # XLA's own defaults for the options quick changes (level 3; the newer emitters).
+    default = {"xla_backend_optimization_level": 3}
+    if "xla_cpu_use_fusion_emitters" in quick:
+        default["xla_cpu_use_fusion_emitters"] = True
+    veh = physics_only(ridejax.load_vehicle("tracked6"))
+    dyn, static = eqx.partition(veh, eqx.is_array)
+
+    def solve(d):
+        return static_equilibrium(eqx.combine(d, static), JaxOps(DEFAULT_SMOOTHING))
+
+    low = jax.jit(solve).lower(dyn)
+    q_quick, _ = low.compile(compiler_options=quick)(dyn)
+    q_full, _ = low.compile(compiler_options=default)(dyn)
+    # 1e-12 ft on a ~1 ft state: rounding (FMA contraction differs); measured 6e-17.
+    np.testing.assert_allclose(np.asarray(q_quick), np.asarray(q_full), rtol=0, atol=1e-12)
