@@ -382,7 +382,8 @@ def _start(vehicle: Vehicle, road: Road, speed, dt: float, smoothing: Smoothing,
 @kept
 def _block(vehicle: Vehicle, road: Road, speed, static, carry, k0, dt: float,
            smoothing: Smoothing, save: str):
-    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
+                 layout="wheel_arrays")
     carry, _, out = run_block(run, carry, k0, BLOCK_STEPS, save)
     return carry, out
 
@@ -443,7 +444,8 @@ class _Run(NamedTuple):
 
 
 def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
-           n_steps: int | None, *, size: bool = True, static=None) -> _Run:
+           n_steps: int | None, *, size: bool = True, static=None,
+           layout: str = "per_dof") -> _Run:
     """The initial carry and the RK4 step of one run, shared by every time loop.
 
     ``step(carry, k)`` advances from ``t_k = k dt`` to ``t_{k+1}`` and returns the new
@@ -457,6 +459,15 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
     count).  ``static=(q_static, residual)`` gives the static solve's result (from an
     earlier call of :func:`ridejax.equilibrium.static_equilibrium` with the same
     smoothing) instead of solving again.
+
+    ``layout`` picks how the step evaluates the wheels (the same equations, equal
+    to rounding): wheel by wheel (``"per_dof"``: per-dof scalars, which vectorize across a
+    batch of runs: the sweeps' and gradients' kernels) or over arrays of wheels
+    (``"wheel_arrays"``:
+    a program that does not grow with the wheel count, for kernels that run one run at
+    a time and are compiled once per vehicle, where compiling is what the user waits
+    for: a 12-wheel-a-side ride's block compiled in ~2.6x the jeep's time wheel by
+    wheel, ~1.1x over arrays).
     """
     if isinstance(road, Terrain):
         road = make_road(vehicle, road)
@@ -482,7 +493,7 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
         hitch=(q0[0] + vehicle.hitch.x * jnp.sin(q0[1])) if vehicle.hitch else zeros,
         ground=ground0 if vehicle.sprocket else zeros,
     )
-    ops = JaxOps(smoothing, wheel_arrays=False)  # per-dof scalars batch faster
+    ops = JaxOps(smoothing, wheel_arrays=layout == "wheel_arrays")
     inv_m = 1.0 / masses(vehicle)
     xd, yd = vehicle.driver_x, vehicle.driver_y
     # Curve constants (segment slopes, knots as scalars) computed once, outside the loop.

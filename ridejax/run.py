@@ -57,7 +57,8 @@ def _block(vehicle: Vehicle, road: Road, speed, static, carry, acc, k0, dt: floa
     """``BLOCK_STEPS`` RK4 steps from step ``k0`` (a runtime value): the carry, the ride
     metrics accumulated so far (:class:`~ridejax.streaming.RideAccumulator`) and the
     samples."""
-    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
+                 layout="wheel_arrays")
     meter = RideAccumulator.of(run, dt)
     carry, acc, out = run_block(run, carry, k0, BLOCK_STEPS, fold=meter.update, state=acc)
     return carry, acc, out, meter.finish(acc)

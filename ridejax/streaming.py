@@ -204,14 +204,15 @@ def simulate_metrics(
 
 
 def metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint=False,
-                lowpass_hz=30.0, static=None) -> dict:
+                lowpass_hz=30.0, static=None, layout="per_dof") -> dict:
     """:func:`simulate_metrics` under a trace, with the static solve's ``(q, residual)``
     given as data when the caller has it (:func:`ridejax.equilibrium.solve_static`: the
     compiled kernel then holds no static search; no gradient flows through it).  For the
-    package's eager kernels and sweeps."""
+    package's eager kernels and sweeps (``layout`` as in
+    :func:`ridejax.integrate._setup`)."""
     dynamic = n_steps is not None and not isinstance(n_steps, int | np.integer)
     run = _setup(vehicle, road, speed, dt, smoothing, None if dynamic else n_steps,
-                 size=not dynamic, static=static)
+                 size=not dynamic, static=static, layout=layout)
     meter = RideAccumulator.of(run, dt, lowpass_hz)
 
     def body(k, carry):
@@ -232,4 +233,4 @@ def metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint=False,
 @kept
 def _eager(vehicle, road, speed, n_steps, dt, smoothing, lowpass_hz, static):
     return metrics_run(vehicle, road, speed, dt, n_steps, smoothing, False, lowpass_hz,
-                       static)
+                       static, layout="wheel_arrays")
