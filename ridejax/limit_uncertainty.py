@@ -579,6 +579,7 @@ def limit_speed_by_roughness(
     progress=False,
     devices=None,
     validate: bool = True,
+    journal=None,
 ) -> RoughnessLimits:
     """The ``limit_w`` speed over ``realizations`` random courses per RMS level.
 
@@ -600,7 +601,7 @@ def limit_speed_by_roughness(
         n_points, spacing_ft: each course's points and spacing, ft (default: 401 at 1 ft,
             as the shipped random terrains).
         refine, xtol_mph, dt, smoothing, chunk_size, memory_mb, progress, devices,
-            validate: as :func:`~ridejax.speed_limit.speed_limit_surface`.
+            validate, journal: as :func:`~ridejax.speed_limit.speed_limit_surface`.
 
     Returns:
         A :class:`RoughnessLimits`.
@@ -619,10 +620,14 @@ def limit_speed_by_roughness(
     if method == "bootstrap" and (int(resamples) != resamples or resamples < 1):
         raise InputError("a whole number of resamples >= 1", field="resamples", value=resamples)
     courses = random_courses(levels, n, s, n_points=n_points, spacing_ft=spacing_ft)
+    from .journal import as_grid_journal
+
     surf = speed_limit.speed_limit_surface(
         vehicle, courses, speeds_mph, limit_w=limit_w, refine=refine, xtol_mph=xtol_mph,
         dt=dt, smoothing=smoothing, chunk_size=chunk_size, memory_mb=memory_mb,
-        progress=progress, devices=devices, validate=validate)
+        progress=progress, devices=devices, validate=validate,
+        journal=as_grid_journal(journal, "random course",
+                                "ridejax.limit_uncertainty.limit_speed_by_roughness"))
     cr = surf.crossings
     status = tuple(tuple(cr.status[i * n:(i + 1) * n]) for i in range(levels.size))
     reached = np.array([[x == speed_limit.REACHED for x in row] for row in status])

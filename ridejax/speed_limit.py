@@ -634,10 +634,11 @@ def bad_runs(grid: SweepResult, metric: str) -> np.ndarray:
 
 def _surface(plan: Plan, names, labels, speeds_mph, *, metric: str, limit: float,
              refine: bool, xtol_mph: float, progress, kind: str, vehicle_name: str,
-             heights_in=None, desc="sweep") -> LimitSurface:
+             heights_in=None, desc="sweep", journal=None) -> LimitSurface:
     import time
 
-    grid = grid_on_plan(plan, names, labels, speeds_mph, progress=progress, desc=desc)
+    grid = grid_on_plan(plan, names, labels, speeds_mph, progress=progress, desc=desc,
+                        journal=journal)
     cr = crossings_on_grid(grid.speeds_mph, grid[metric], limit, metric,
                            bad=bad_runs(grid, metric))
     t0 = time.perf_counter()
@@ -664,7 +665,7 @@ def _surface(plan: Plan, names, labels, speeds_mph, *, metric: str, limit: float
 def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metric: str,
                   limit: float, kind: str, desc: str, heights_in=None, refine: bool,
                   xtol_mph: float, dt, smoothing: Smoothing, chunk_size, memory_mb: float,
-                  progress, devices, validate: bool) -> LimitSurface:
+                  progress, devices, validate: bool, journal=None) -> LimitSurface:
     """Validate, plan one kernel for every run, and build the :class:`LimitSurface`."""
     speeds_mph = _check_speeds(speeds_mph)
     dt = _checked(vehicle, terrains, dt, validate)
@@ -675,7 +676,8 @@ def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metr
     return _surface(plan, [t.name for t in terrains], [t.label for t in terrains],
                     speeds_mph, metric=metric, limit=float(limit), refine=refine,
                     xtol_mph=xtol_mph, progress=progress, kind=kind,
-                    vehicle_name=vehicle.name, heights_in=heights_in, desc=desc)
+                    vehicle_name=vehicle.name, heights_in=heights_in, desc=desc,
+                    journal=journal)
 
 
 def speed_limit_surface(
@@ -693,6 +695,7 @@ def speed_limit_surface(
     progress=False,
     devices=None,
     validate: bool = True,
+    journal=None,
 ) -> LimitSurface:
     """Absorbed power on a terrain x speed grid and the ``limit_w`` speed per terrain.
 
@@ -711,6 +714,9 @@ def speed_limit_surface(
             :func:`ridejax.sweep.sweep`.
         validate: check the vehicle, the terrains and the step first, as
             :func:`ridejax.run.ride` does (InputError naming the field, or a warning).
+        journal: a file path where the grid's finished chunks are kept as they finish
+            (a later call with the same arguments resumes from it; the refinement is
+            re-done), as :func:`ridejax.sweep.sweep`'s.
 
     Returns:
         A :class:`LimitSurface` (``kind="terrain"``, metric ``absorbed_power_w``).
@@ -719,7 +725,8 @@ def speed_limit_surface(
                          limit=limit_w, kind="terrain", desc="terrains", refine=refine,
                          xtol_mph=xtol_mph, dt=dt, smoothing=smoothing,
                          chunk_size=chunk_size, memory_mb=memory_mb, progress=progress,
-                         devices=devices, validate=validate)
+                         devices=devices, validate=validate,
+                         journal=_journal(journal, "terrain", "speed_limit_surface"))
 
 
 # -- discrete obstacles (BWHEELS) ----------------------------------------------------------
@@ -756,6 +763,12 @@ def obstacle_terrain(height_in: float) -> Terrain:
                       name=f"SEMI{word.replace('.', 'P')}")
 
 
+def _journal(journal, name: str, fn: str):
+    from .journal import as_grid_journal
+
+    return as_grid_journal(journal, name, f"ridejax.speed_limit.{fn}")
+
+
 def _peak_metric(lowpass: bool) -> str:
     return "peak_g_30hz" if lowpass else "peak_g"
 
@@ -776,6 +789,7 @@ def obstacle_surface(
     progress=False,
     devices=None,
     validate: bool = True,
+    journal=None,
 ) -> LimitSurface:
     """Peak g over semicircular obstacles of each height at each speed; the 2.5 g speeds.
 
@@ -787,7 +801,7 @@ def obstacle_surface(
         lowpass: apply the criterion to the peak after the 30 Hz low-pass (NRMM)
             instead of the raw peak (TR 12413).
         refine, xtol_mph, dt, smoothing, chunk_size, memory_mb, progress, devices,
-            validate: as :func:`speed_limit_surface`.
+            validate, journal: as :func:`speed_limit_surface`.
 
     Returns:
         A :class:`LimitSurface` (``kind="obstacle"``, metric ``peak_g`` or
@@ -799,7 +813,8 @@ def obstacle_surface(
                          desc="obstacles", heights_in=heights, refine=refine,
                          xtol_mph=xtol_mph, dt=dt, smoothing=smoothing,
                          chunk_size=chunk_size, memory_mb=memory_mb, progress=progress,
-                         devices=devices, validate=validate)
+                         devices=devices, validate=validate,
+                         journal=_journal(journal, "obstacle", "obstacle_surface"))
 
 
 def bwheels_speeds(initial_mph: float, delta_mph: float, final_mph: float,

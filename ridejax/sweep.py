@@ -497,13 +497,18 @@ class Plan:
         return order, steps[order][::c]
 
     def evaluate(self, terrain_index, speeds_ftps, *, out: dict | None = None,
-                 on_chunk: Callable[[int, int], None] | None = None) -> dict:
+                 on_chunk: Callable[[int, int], None] | None = None,
+                 journal=None) -> dict:
         """Metrics of runs ``(terrain_index[e], speeds_ftps[e])``, chunk by chunk.
 
         Every chunk has ``chunk_size`` runs (the last is padded by repeating its final
         run), so every call reuses the compiled kernel.  ``out`` (``{metric: (E,)}``,
         created if None) is filled as chunks finish, so a caller that catches Ctrl-C
         keeps what was done; ``on_chunk(runs_done, runs_total)`` is called after each.
+        ``journal`` (a :class:`ridejax.journal.GridJournal`, begun) is asked for each
+        chunk of the schedule first: a chunk it holds is taken from it (its steps still
+        counted, so the accounting equals an uninterrupted run's), any other is run and
+        recorded in it.
 
         Returns:
             ``{metric: (E,) numpy array}`` (``out``).
@@ -520,13 +525,18 @@ class Plan:
         for k in range(self.n_chunks(total)):
             # The last chunk is padded by repeating its final run: one shape for all.
             idx = order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]
-            res = self._chunk(ti[idx], v[idx], chunk_steps[k])
             n_keep = min(c, total - k * c)
             dest = idx[:n_keep]
-            for name, val in res.items():
+            kept = None if journal is None else journal.get(k, dest)
+            if kept is None:
+                res = self._chunk(ti[idx], v[idx], chunk_steps[k])
+                kept = {name: np.asarray(val)[:n_keep] for name, val in res.items()}
+                if journal is not None:
+                    journal.put(k, dest, kept)
+            for name, val in kept.items():
                 if name not in out:
                     out[name] = np.full(total, np.nan)
-                out[name][dest] = np.asarray(val)[:n_keep]
+                out[name][dest] = val
             self.executed_steps += c * int(chunk_steps[k])
             self.runs_made += n_keep
             if on_chunk is not None:
@@ -680,8 +690,13 @@ class _Progress:
 
 def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds_mph, *,
                  progress: bool | Callable[[int, int], None] = False,
-                 desc: str = "sweep") -> SweepResult:
-    """Every road of ``plan`` at every speed (mph): the grid behind :func:`sweep`."""
+                 desc: str = "sweep", journal=None) -> SweepResult:
+    """Every road of ``plan`` at every speed (mph): the grid behind :func:`sweep`.
+
+    ``journal``: a :class:`ridejax.journal.GridJournal` (or None): the grid is checked
+    against it (:func:`ridejax.journal.grid_fingerprint`; InputError naming what
+    differs), its finished chunks are taken from it and the others recorded in it.
+    """
     t0 = time.perf_counter()
     speeds_mph = _check_speeds(speeds_mph)
     n_t, n_s = len(plan.roads), speeds_mph.size
@@ -727,8 +742,13 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
         result.executed_steps = plan.executed_steps - ex0
         result.useful_steps = plan.useful_steps - us0
 
+    if journal is not None:
+        from .journal import grid_fingerprint
+
+        journal.begin(grid_fingerprint(plan, speeds_mph, total))
     try:
-        plan.evaluate(ti, speeds_mph[vi] * MPH, out=flat, on_chunk=on_chunk)
+        plan.evaluate(ti, speeds_mph[vi] * MPH, out=flat, on_chunk=on_chunk,
+                      journal=journal)
     except KeyboardInterrupt:
         finish()
         raise SweepInterrupted(result) from None
@@ -758,6 +778,7 @@ def sweep(
     memory_mb: float = DEFAULT_MEMORY_MB,
     progress: bool | Callable[[int, int], None] = False,
     devices=None,
+    journal=None,
 ) -> SweepResult:
     """Every terrain at every speed, in one compiled kernel (chunked, sharded).
 
@@ -778,6 +799,12 @@ def sweep(
             callable ``(runs_done, runs_total)`` called after each chunk, or a
             :class:`Progress` for both.
         devices: devices to shard over (default all).
+        journal: a file path (or a :class:`ridejax.journal.Journal`): each finished
+            chunk is recorded there as it finishes, and a call with the same arguments
+            after a kill or Ctrl-C takes those chunks from it instead of running them
+            (the same numbers, bit for bit); a journal from other inputs is refused
+            (InputError naming what differs).  The file is kept: delete it once the
+            result is saved.  See :mod:`ridejax.journal`.
 
     Returns:
         A :class:`SweepResult`.
@@ -800,8 +827,11 @@ def sweep(
                 chunk_size=chunk_size, memory_mb=memory_mb,
                 max_batch=len(terrains) * speeds_mph.size, devices=devices,
                 speeds_mph=speeds_mph)
+    from .journal import as_grid_journal
+
     return grid_on_plan(plan, [t.name for t in terrains], [t.label for t in terrains],
-                        speeds_mph, progress=progress)
+                        speeds_mph, progress=progress,
+                        journal=as_grid_journal(journal, "sweep", "ridejax.sweep.sweep"))
 
 
 def parse_speeds(text: str, field_name: str = "--speeds") -> np.ndarray:

@@ -329,5 +329,7 @@ def test_surface_cli_ctrl_c_prints_what_was_finished(tmp_path, capsys, monkeypat
     captured = capsys.readouterr()
     assert rc == 130
     assert "interrupted after 1 of 2 chunks (2 of 4 runs)" in captured.err
-    assert "nothing was written" in captured.err and not (tmp_path / "x.json").exists()
+    # The --out file is not written; the finished chunk is kept in its journal.
+    assert not (tmp_path / "x.json").exists() and (tmp_path / "x.json.partial").exists()
+    assert "--resume continues from there" in captured.err, captured.err
     assert captured.out.count("1.25") == 2  # the finished runs are printed

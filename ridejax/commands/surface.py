@@ -21,6 +21,17 @@ terrains' limiting speeds are still printed (a terrain with a diverged run below
 crossing is "not determined"), and the exit status is 3.  Ctrl-C stops after the
 running chunk and prints what was finished.
 
+With --out FILE, each chunk's results are also kept, as it finishes, in a journal
+beside the output, FILE.partial (each record written whole and fsynced; a record cut
+short by a kill is detected and dropped); the journal is removed once FILE is written.
+A job that was killed (time limit, preemption) or stopped with Ctrl-C is continued by
+the same command with --resume: the finished chunks are not run again, the others run
+(the same chunks as an uninterrupted run), the limiting speeds are refined again, and
+FILE is the one an uninterrupted run writes (every value identical; only the wall
+times differ).  The journal records what the results are made from (the vehicle and
+terrain files' contents, speeds, limits, obstacle and --rms options, --dt, --chunk-size,
+--memory-mb, refinement options, the device count and the ridejax/JAX versions);
+--resume with other inputs is refused, naming what differs.
 With --rms R1,R2,... (instead of --terrain), the terrains are --realizations seeded random
 courses per RMS level (ridejax.random_profile; each course's seed derived from --seed,
 so a run is reproducible and no two courses share one), all run in one batched call;
@@ -88,8 +99,67 @@ def add_parser(sub):
     p.add_argument("--no-progress", action="store_true",
                    help="no estimate or progress bar on stderr (they are shown only when "
                         "stderr is a terminal)")
-    add_force(p, "the --out and --plot files")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run whose journal (the --out file + '.partial') is "
+                        "there: its finished chunks are not run again; refused if its "
+                        "inputs differ.  Without a journal it starts from the beginning "
+                        "(with a note), so a job script can always pass it.  Without "
+                        "--resume, an existing journal is refused unless --force "
+                        "(which discards it)")
+    add_force(p, "the --out and --plot files (and the --out file's journal, without "
+              "--resume)")
     return p
+
+
+def _fingerprint(args, specs, speeds, heights, ospeeds, rms) -> tuple[dict, dict]:
+    """What a surface's results are made from, for its journal, and the words naming
+    each key: ``(fingerprint, words)``."""
+    from .. import __version__
+    from ..journal import file_digest
+
+    vf = vehicle_file(args.vehicle)
+    fp = {"command": "surface",
+          "vehicle": file_digest(vf) if vf is not None else str(args.vehicle)}
+    words = {"vehicle": f"the vehicle ({vf if vf is not None else args.vehicle}: its "
+                        "contents)"}
+    files = [f for sp in specs for f in terrain_files(sp)]
+    fp["terrain files"] = len(files)
+    words["terrain files"] = "the number of terrain files"
+    for i, f in enumerate(files):
+        key = f"terrain {i + 1}"
+        fp[key] = file_digest(f)
+        words[key] = f"terrain file {i + 1}, {f} (its contents)"
+    fp.update({
+        "--speeds": [float(v) for v in speeds],
+        "--power-limit": float(args.power_limit),
+        "--rms": None if rms is None else [float(x) for x in rms[0]],
+        "--realizations": None if rms is None else int(rms[1]),
+        "--seed": None if rms is None else int(rms[2]),
+        "--interval": None if rms is None else rms[3],
+        "--course-points": None if rms is None else int(rms[4]),
+        "--obstacle-heights": heights,
+        "--obstacle-speeds": None if heights is None else [float(v) for v in ospeeds],
+        "--limit-g": float(args.limit_g),
+        "--lowpass": bool(args.lowpass),
+        "--no-terrains": bool(args.no_terrains),
+        "--no-refine": bool(args.no_refine),
+        "--xtol": float(args.xtol),
+        "--dt": args.dt,
+        "--chunk-size": args.chunk_size,
+        "--memory-mb": float(args.memory_mb),
+        "ridejax version": __version__,
+    })
+    for k in fp:
+        words.setdefault(k, k)
+    return fp, words
+
+
+def _kept_note(journal) -> str:
+    """The interrupted message's words on the journal, or "nothing was written"."""
+    if journal is None:
+        return "nothing was written"
+    return (f"the finished chunks are kept in {journal.path}: the same command with "
+            "--resume continues from there")
 
 
 def resolve_terrains(specs, vehicle=None) -> list:
@@ -295,8 +365,26 @@ def run(args) -> int:
     number(args.dt, "--dt", "a step (s)")
     rms = _levels(args)
     specs = [] if args.no_terrains or rms is not None else (args.terrain or ["random"])
-    guard(args, {"--out": args.out, "--plot": args.plot},
-          [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))])
+    from ..journal import Journal, journal_path
+
+    if args.resume and not args.out:
+        raise InputError("--out FILE with --resume (the journal it continues is "
+                         "FILE.partial)", field="--resume")
+    jpath = journal_path(args.out) if args.out else None
+    held = jpath is not None and (jpath.exists() or jpath.is_symlink())
+    inputs = [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))]
+    if held and not args.resume and not args.force:
+        from .._io import refuse_overwrite
+
+        refuse_overwrite(jpath, *inputs, field="--out's journal")
+        raise InputError("no journal of an unfinished run (this one holds the finished "
+                         "chunks of a surface that did not finish: --resume continues it, "
+                         "--force discards it and starts again)", file=str(jpath),
+                         field="--out")
+    # The journal is always allowed to exist here (the rule above); resuming one, the
+    # --out file may be replaced: the run that wrote the journal was allowed to.
+    guard(args, {"--out": args.out, "--out's journal": jpath, "--plot": args.plot}, inputs,
+          append=("--out's journal", *(("--out",) if args.resume and held else ())))
     vehicle = load_vehicle(args.vehicle)
     dt = args.dt
     speeds = parse_speeds(args.speeds, "--speeds")
@@ -336,11 +424,26 @@ def run(args) -> int:
     common = dict(refine=not args.no_refine, xtol_mph=args.xtol, dt=dt,
                   chunk_size=args.chunk_size, memory_mb=args.memory_mb, progress=progress)
 
+    journal = None
+    if jpath is not None:
+        fp, words = _fingerprint(args, specs, speeds, heights, ospeeds, rms)
+        journal = Journal(jpath, fp, resume=args.resume, words=words)
+        if args.resume and not journal.resumed:
+            print(f"ridejax surface: no journal {jpath} to resume: starting from the "
+                  "beginning", file=sys.stderr)
+        elif journal.resumed:
+            dropped = ("; a damaged or incomplete last record was dropped (its chunk "
+                       "runs again)"
+                       if journal.dropped else "")
+            print(f"ridejax surface: resuming from {jpath}: {journal.chunks_held()} "
+                  f"chunk(s) finished earlier are not run again{dropped}", file=sys.stderr)
+    section = (lambda name: None) if journal is None else journal.section
+
     ter = obs = lev = None
     try:
         if terrains is not None:
             ter = speed_limit_surface(vehicle, terrains, speeds, limit_w=args.power_limit,
-                                      **common)
+                                      journal=section("terrain"), **common)
         if rms is not None:
             from ..limit_uncertainty import limit_speed_by_roughness
 
@@ -348,11 +451,13 @@ def run(args) -> int:
             levels, n, seed, method, points = rms
             lev = limit_speed_by_roughness(vehicle, levels, speeds, realizations=n, seed=seed,
                                            limit_w=args.power_limit, method=method,
-                                           n_points=points, **common)
+                                           n_points=points,
+                                           journal=section("random course"), **common)
         if heights is not None:
             phase.update(what="obstacle", stage="setup")
             obs = obstacle_surface(vehicle, heights, ospeeds, limit_g=args.limit_g,
-                                   lowpass=args.lowpass, **common)
+                                   lowpass=args.lowpass, journal=section("obstacle"),
+                                   **common)
     except SweepInterrupted as e:
         g = e.partial
         metric = ("absorbed_power_w" if phase["what"] != "obstacle"
@@ -363,9 +468,10 @@ def run(args) -> int:
         runs = len(g.names) * g.speeds_mph.size
         note = (f"interrupted after {g.chunks_done} of {g.chunks_total} chunks ({done} of "
                 f"{runs} runs) of the {phase['what']} grid")
+        kept = _kept_note(journal)
         if args.json:
             print(json.dumps({
-                "interrupted": True, "message": note + "; nothing was written",
+                "interrupted": True, "message": f"{note}; {kept}",
                 "vehicle": vehicle.name, "grid": phase["what"], "metric": metric,
                 "chunks_done": g.chunks_done, "chunks_total": g.chunks_total,
                 "speeds_mph": [float(v) for v in g.speeds_mph], "names": list(g.names),
@@ -378,7 +484,7 @@ def run(args) -> int:
             print(_grid_table(g, metric, "INTERRUPTED: the runs finished so far", g.names,
                               col_sub))
         print(f"ridejax surface: {note}; the {'JSON' if args.json else 'table'} above is "
-              "all that was kept; nothing was written", file=sys.stderr)
+              f"all that was printed; {kept}", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
         if phase["stage"] == "refine":
@@ -387,11 +493,12 @@ def run(args) -> int:
         else:
             note = (f"interrupted while setting up the {phase['what']} grid (before its "
                     "first chunk finished)")
+        kept = _kept_note(journal)
         if args.json:
-            print(json.dumps({"interrupted": True, "message": note + "; nothing was written",
+            print(json.dumps({"interrupted": True, "message": f"{note}; {kept}",
                               "vehicle": vehicle.name, "grid": phase["what"],
                               "stage": phase["stage"]}, indent=2))
-        print(f"ridejax surface: {note}; nothing was written", file=sys.stderr)
+        print(f"ridejax surface: {note}; {kept}", file=sys.stderr)
         return 130
 
     # Diverged runs were left out of the limiting speeds (speed_limit marks the rows
@@ -411,6 +518,7 @@ def run(args) -> int:
     }
     if args.out:
         atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
+        journal.remove()  # only now: the results it held are in the --out file
     if args.plot:
         from ..plotting import plot_speed_limit_summary
 
