@@ -256,3 +256,40 @@ def test_resume_refuses_an_output_or_journal_that_is_an_input(tmp_path, capsys):
     assert Path(ter).read_bytes() == text and not out.exists()
     assert main([*argv, "--resume"]) == 2
     assert "--out FILE with --resume" in capsys.readouterr().err
+
+
+def test_resume_without_a_journal_starts_from_the_beginning(reference, tmp_path, capsys):
+    out = tmp_path / "surface.json"
+    assert main([*ARGS, "--out", str(out), "--resume"]) == 0
+    err = capsys.readouterr().err
+    assert f"no journal {jr.journal_path(out)} to resume: starting from the beginning" in err
+    assert _results(out) == _results(reference) and not jr.journal_path(out).exists()
+
+
+def test_python_sweep_resumes_from_its_journal(tmp_path, monkeypatch):
+    import numpy as np
+
+    import ridejax
+    from ridejax.sweep import SweepInterrupted, sweep
+
+    veh = ridejax.load_vehicle("m151a1")
+    ters = [ridejax.load_terrain("ROUND6"), ridejax.load_terrain("BUMP6")]
+    speeds = [5.0, 10.0, 15.0, 20.0]
+    whole = sweep(veh, ters, speeds, chunk_size=2)
+    j = tmp_path / "sweep.partial"
+    restore = _interrupted_after(monkeypatch, 3)
+    with pytest.raises(SweepInterrupted):
+        sweep(veh, ters, speeds, chunk_size=2, journal=j)
+    restore()
+    assert _chunks(j) == [0, 1, 2]
+    made = []
+    put = jr.GridJournal.put
+    monkeypatch.setattr(jr.GridJournal, "put",
+                        lambda self, k, *a: (put(self, k, *a), made.append(k)))
+    again = sweep(veh, ters, speeds, chunk_size=2, journal=j)
+    assert made == [3] and again.complete and j.exists()  # the API keeps the file
+    assert again.values.keys() == whole.values.keys()
+    for k, v in whole.values.items():
+        assert np.array_equal(again[k], v, equal_nan=True), k
+    with pytest.raises(ridejax.InputError, match="these differ: the speeds"):
+        sweep(veh, ters, [5.0, 10.0, 15.0, 25.0], chunk_size=2, journal=j)
