@@ -46,7 +46,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["SUFFIX", "journal_path", "Journal", "GridJournal", "grid_fingerprint",
-           "file_digest", "as_grid_journal"]
+           "file_digest", "as_grid_journal", "chunks_in"]
 
 SUFFIX = ".partial"
 """The journal of ``--out FILE`` is ``FILE`` + this."""
@@ -128,6 +128,7 @@ class Journal:
         self.resumed = False
         self.dropped = 0  # damaged or incomplete trailing lines dropped on reading
         self.records: list[dict] = []
+        self.appended = 0  # chunks recorded by this process
         if resume and self.path.exists():
             self._read(words)
             self.resumed = True
@@ -192,7 +193,31 @@ class Journal:
             pass
 
     def chunks_held(self) -> int:
+        """Chunks the journal held when it was opened (resumed)."""
         return sum(1 for r in self.records if r.get("kind") == "chunk")
+
+    def chunks(self) -> int:
+        """Chunks the journal holds now."""
+        return self.chunks_held() + self.appended
+
+
+def chunks_in(path) -> int | None:
+    """The finished chunks a journal file holds (its valid records), or None when the
+    file is no journal (no valid header)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            head = _parse(f.readline())
+            if head is None or head.get("kind") != "header" or head.get("format") != FORMAT:
+                return None
+            n = 0
+            for line in f:
+                rec = _parse(line)
+                if rec is None:
+                    break
+                n += rec["kind"] == "chunk"
+            return n
+    except OSError:
+        return None
 
 
 _GRID_WORDS = {
@@ -262,6 +287,7 @@ class GridJournal:
 
     def put(self, k: int, runs: np.ndarray, values: dict) -> None:
         """Record chunk ``k``: its runs and ``{metric: (n,) array}``."""
+        self.journal.appended += 1
         self.journal.append({
             "kind": "chunk", "grid": self.name, "chunk": int(k),
             "runs": [int(x) for x in runs],

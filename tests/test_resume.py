@@ -174,8 +174,10 @@ def test_a_damaged_last_record_is_dropped_and_its_chunk_run_again(reference, tmp
                                                                   damage):
     out = tmp_path / "surface.json"
     restore = _interrupted_after(monkeypatch, 2)
-    assert main([*ARGS, "--out", str(out)]) == 130  # Ctrl-C after two chunks
+    # --resume with no journal yet starts from the beginning; Ctrl-C after two chunks.
+    assert main([*ARGS, "--out", str(out), "--resume"]) == 130
     err = capsys.readouterr().err
+    assert f"no journal {jr.journal_path(out)} to resume: starting from the beginning" in err
     assert f"the finished chunks are kept in {jr.journal_path(out)}" in err, err
     assert "--resume" in err and not out.exists()
     restore()
@@ -258,14 +260,6 @@ def test_resume_refuses_an_output_or_journal_that_is_an_input(tmp_path, capsys):
     assert "--out FILE with --resume" in capsys.readouterr().err
 
 
-def test_resume_without_a_journal_starts_from_the_beginning(reference, tmp_path, capsys):
-    out = tmp_path / "surface.json"
-    assert main([*ARGS, "--out", str(out), "--resume"]) == 0
-    err = capsys.readouterr().err
-    assert f"no journal {jr.journal_path(out)} to resume: starting from the beginning" in err
-    assert _results(out) == _results(reference) and not jr.journal_path(out).exists()
-
-
 def test_python_sweep_resumes_from_its_journal(tmp_path, monkeypatch):
     import numpy as np
 
@@ -293,3 +287,15 @@ def test_python_sweep_resumes_from_its_journal(tmp_path, monkeypatch):
         assert np.array_equal(again[k], v, equal_nan=True), k
     with pytest.raises(ridejax.InputError, match="these differ: the speeds"):
         sweep(veh, ters, [5.0, 10.0, 15.0, 25.0], chunk_size=2, journal=j)
+
+
+def test_a_file_that_is_no_journal_is_never_replaced_without_force(tmp_path, capsys):
+    out = tmp_path / "x.json"
+    j = jr.journal_path(out)
+    j.write_text("my notes\n")
+    for extra, says in (([], "is no ridejax journal (--force replaces it)"),
+                        (["--resume"], "no valid header")):
+        assert main([*ARGS, "--out", str(out), *extra]) == 2
+        err = capsys.readouterr().err
+        assert says in err and str(j) in err and "Traceback" not in err, err
+    assert j.read_text() == "my notes\n" and not out.exists()

@@ -155,7 +155,11 @@ def _fingerprint(args, specs, speeds, heights, ospeeds, rms) -> tuple[dict, dict
 
 
 def _kept_note(journal) -> str:
-    """The interrupted message's words on the journal, or "nothing was written"."""
+    """The interrupted message's words on the journal, or "nothing was written" (then a
+    journal that holds no finished chunk is removed)."""
+    if journal is not None and journal.chunks() == 0:
+        journal.remove()
+        journal = None
     if journal is None:
         return "nothing was written"
     return (f"the finished chunks are kept in {journal.path}: the same command with "
@@ -375,12 +379,19 @@ def run(args) -> int:
     inputs = [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))]
     if held and not args.resume and not args.force:
         from .._io import refuse_overwrite
+        from ..journal import chunks_in
 
         refuse_overwrite(jpath, *inputs, field="--out's journal")
-        raise InputError("no journal of an unfinished run (this one holds the finished "
-                         "chunks of a surface that did not finish: --resume continues it, "
-                         "--force discards it and starts again)", file=str(jpath),
-                         field="--out")
+        n = chunks_in(jpath)
+        if n is None:
+            raise InputError("no file there: it is the --out file's journal, and this "
+                             "is no ridejax journal (--force replaces it)", file=str(jpath),
+                             field="--out")
+        if n:  # a journal with no finished chunk holds nothing to lose
+            raise InputError("no journal of an unfinished run (this one holds the "
+                             f"{n} finished chunk(s) of a surface that did not finish: "
+                             "--resume continues it, --force discards it and starts again)",
+                             file=str(jpath), field="--out")
     # The journal is always allowed to exist here (the rule above); resuming one, the
     # --out file may be replaced: the run that wrote the journal was allowed to.
     guard(args, {"--out": args.out, "--out's journal": jpath, "--plot": args.plot}, inputs,
