@@ -186,6 +186,9 @@ def test_a_damaged_last_record_is_dropped_and_its_chunk_run_again(reference, tmp
     j.write_text(damage(j.read_text()))
     assert _chunks(j) == [0]
 
+    # An older --out file (the run that wrote the journal had --force) is replaced by
+    # the resumed run without --force: that run was allowed to.
+    out.write_text("older\n")
     made = []
     put = jr.GridJournal.put
     monkeypatch.setattr(jr.GridJournal, "put",

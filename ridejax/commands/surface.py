@@ -32,6 +32,7 @@ times differ).  The journal records what the results are made from (the vehicle 
 terrain files' contents, speeds, limits, obstacle and --rms options, --dt, --chunk-size,
 --memory-mb, refinement options, the device count and the ridejax/JAX versions);
 --resume with other inputs is refused, naming what differs.
+
 With --rms R1,R2,... (instead of --terrain), the terrains are --realizations seeded random
 courses per RMS level (ridejax.random_profile; each course's seed derived from --seed,
 so a run is reproducible and no two courses share one), all run in one batched call;
@@ -104,10 +105,10 @@ def add_parser(sub):
                         "there: its finished chunks are not run again; refused if its "
                         "inputs differ.  Without a journal it starts from the beginning "
                         "(with a note), so a job script can always pass it.  Without "
-                        "--resume, an existing journal is refused unless --force "
-                        "(which discards it)")
-    add_force(p, "the --out and --plot files (and the --out file's journal, without "
-              "--resume)")
+                        "--resume, an existing journal that holds finished chunks "
+                        "is refused unless --force (which discards it)")
+    add_force(p, "the --out and --plot files (and, without --resume, the --out file's "
+              "journal)")
     return p
 
 
