@@ -87,6 +87,25 @@ def _parse(line: str):
     return rec if isinstance(rec, dict) and "kind" in rec else None
 
 
+def _load(path) -> tuple[list[str], dict | None, list[dict]]:
+    """A journal file's lines (split at newlines only, each with its newline but a last
+    one cut short), its header (None when the first line is no valid header) and its
+    valid records after it, up to the first line that is not one."""
+    text = Path(path).read_bytes().decode("utf-8", errors="replace")
+    parts = text.split("\n")
+    lines = [p + "\n" for p in parts[:-1]] + ([parts[-1]] if parts[-1] else [])
+    head = _parse(lines[0]) if lines else None
+    if head is None or head.get("kind") != "header" or head.get("format") != FORMAT:
+        return lines, None, []
+    records = []
+    for line in lines[1:]:
+        rec = _parse(line)
+        if rec is None:
+            break
+        records.append(rec)
+    return lines, head, records
+
+
 def _differences(old: dict, new: dict, words: dict | None = None) -> list[str]:
     """What differs between two fingerprints, one phrase per key."""
     words = words or {}
@@ -141,13 +160,11 @@ class Journal:
         from ._io import atomic_write_text
 
         try:
-            lines = self.path.read_text(encoding="utf-8", errors="replace") \
-                .splitlines(keepends=True)
+            lines, head, records = _load(self.path)
         except OSError as e:
             raise InputError(f"a readable journal ({e.strerror})", file=str(self.path)) \
                 from None
-        head = _parse(lines[0]) if lines else None
-        if head is None or head.get("kind") != "header" or head.get("format") != FORMAT:
+        if head is None:
             raise InputError(f"a ridejax journal ({FORMAT}; this file has no valid header: "
                              "--force without --resume discards it)", file=str(self.path))
         diff = _differences(head.get("fingerprint", {}), self.fingerprint, words)
@@ -156,13 +173,8 @@ class Journal:
                              "these differ: " + "; ".join(diff) + " (run with the same "
                              "inputs, or --force without --resume to start again)",
                              file=str(self.path), field="--resume")
-        good = 1
-        for line in lines[1:]:
-            rec = _parse(line)
-            if rec is None:
-                break
-            self.records.append(rec)
-            good += 1
+        self.records = records
+        good = 1 + len(records)
         self.dropped = len(lines) - good
         if self.dropped:
             atomic_write_text(self.path, "".join(lines[:good]))
@@ -205,19 +217,10 @@ def chunks_in(path) -> int | None:
     """The finished chunks a journal file holds (its valid records), or None when the
     file is no journal (no valid header)."""
     try:
-        with open(path, encoding="utf-8", errors="replace") as f:
-            head = _parse(f.readline())
-            if head is None or head.get("kind") != "header" or head.get("format") != FORMAT:
-                return None
-            n = 0
-            for line in f:
-                rec = _parse(line)
-                if rec is None:
-                    break
-                n += rec["kind"] == "chunk"
-            return n
+        _, head, records = _load(path)
     except OSError:
         return None
+    return None if head is None else sum(r["kind"] == "chunk" for r in records)
 
 
 _GRID_WORDS = {
