@@ -309,3 +309,28 @@ def test_a_file_that_is_no_journal_is_never_replaced_without_force(tmp_path, cap
         err = capsys.readouterr().err
         assert says in err and str(j) in err and "Traceback" not in err, err
     assert j.read_text() == "my notes\n" and not out.exists()
+
+
+@pytest.mark.slow
+def test_random_courses_and_obstacles_resume_grid_by_grid(tmp_path, monkeypatch, capsys):
+    """Two grids in one journal (--rms courses, then obstacles): Ctrl-C in the second,
+    then --resume runs only the second's remaining chunks (slow: two more kernels)."""
+    argv = ["surface", "m151a1", "--rms", "3,4", "--realizations", "2", "--course-points",
+            "101", "--speeds", "6:4:18", "--obstacle-heights", "4,8", "--obstacle-speeds",
+            "5,10,15", "--chunk-size", "2", "--no-progress"]
+    ref = tmp_path / "ref.json"
+    assert main([*argv, "--out", str(ref)]) == 0
+    d = json.loads(ref.read_text())
+    assert d["roughness_levels"] and d["obstacles"]["chunks"] == 3
+    out = tmp_path / "surface.json"
+    restore = _interrupted_after(monkeypatch, 8 + 1)  # 8 chunks of courses, 1 of obstacles
+    assert main([*argv, "--out", str(out)]) == 130
+    assert "of the obstacle grid" in capsys.readouterr().err
+    restore()
+    made = []
+    put = jr.GridJournal.put
+    monkeypatch.setattr(jr.GridJournal, "put",
+                        lambda self, k, *a: (put(self, k, *a), made.append((self.name, k))))
+    assert main([*argv, "--out", str(out), "--resume"]) == 0
+    assert made == [("obstacle", 1), ("obstacle", 2)]
+    assert _results(out) == _results(ref)
