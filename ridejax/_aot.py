@@ -118,31 +118,28 @@ def kept(fun=None, *, once: bool = False):
     """
     if fun is None:
         return functools.partial(kept, once=once)
-    options = [None]
 
-    def compiler_options():
-        if options[0] is None:
-            from .xla_options import quick_compile_options
+    @functools.cache
+    def options() -> dict | None:
+        # Asked at the first call, of the backend then running.
+        if not once:
+            return None
+        from .xla_options import quick_compile_options
 
-            options[0] = quick_compile_options() if once else {}
-        return options[0]
+        return quick_compile_options() or None
 
-    jitted_by = {}
-
-    def jitted(*args):
-        # Built at the first call: the options are asked of the running backend.
-        if "f" not in jitted_by:
-            jitted_by["f"] = eqx.filter_jit(fun, compiler_options=compiler_options() or None)
-        return jitted_by["f"](*args)
+    @functools.cache
+    def jitted():
+        return eqx.filter_jit(fun, compiler_options=options())
 
     @functools.wraps(fun)
     def call(*args):
         if _FOLDER[0] is None:
-            return jitted(*args)
+            return jitted()(*args)
         dyn, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dyn)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
-            return jitted(*args)
+            return jitted()(*args)
         # The dict key is cheap to build (hashable pieces); the file key (a digest of
         # their text and the source) only on a first call.
         fast = (fun, treedef, _hashable(static),
@@ -152,9 +149,9 @@ def kept(fun=None, *, once: bool = False):
             key = _key(fun, static, treedef, leaves)
             try:
                 run = jax.jit(_load_or_export(fun, key, static, treedef, leaves).call,
-                              compiler_options=compiler_options() or None)
+                              compiler_options=options())
             except Exception:  # e.g. a tree jax.export cannot describe: the plain path
-                run = lambda *xs: jitted(*eqx.combine(  # noqa: E731
+                run = lambda *xs: jitted()(*eqx.combine(  # noqa: E731
                     jax.tree.unflatten(treedef, list(xs)), static))
             _LOADED[fast] = run
         return run(*leaves)
