@@ -108,18 +108,38 @@ def _load_or_export(fun, key: str, static, treedef, leaves):
     return exp
 
 
-def kept(fun):
-    """``equinox.filter_jit(fun)``, with its traced form kept on disk (see the module)."""
-    jitted = eqx.filter_jit(fun)
+def kept(fun=None, *, once: bool = False):
+    """``equinox.filter_jit(fun)``, with its traced form kept on disk (see the module).
+
+    ``once=True`` marks a program that runs once per vehicle or call (the static solve,
+    the validation's linearisation): it is compiled for compile speed
+    (:func:`ridejax.xla_options.quick_compile_options`).  Use as ``@kept`` or
+    ``@kept(once=True)``.
+    """
+    if fun is None:
+        return functools.partial(kept, once=once)
+
+    @functools.cache
+    def options() -> dict | None:
+        # Asked at the first call, of the backend then running.
+        if not once:
+            return None
+        from .xla_options import quick_compile_options
+
+        return quick_compile_options() or None
+
+    @functools.cache
+    def jitted():
+        return eqx.filter_jit(fun, compiler_options=options())
 
     @functools.wraps(fun)
     def call(*args):
         if _FOLDER[0] is None:
-            return jitted(*args)
+            return jitted()(*args)
         dyn, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dyn)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
-            return jitted(*args)
+            return jitted()(*args)
         # The dict key is cheap to build (hashable pieces); the file key (a digest of
         # their text and the source) only on a first call.
         fast = (fun, treedef, _hashable(static),
@@ -128,9 +148,10 @@ def kept(fun):
         if run is None:
             key = _key(fun, static, treedef, leaves)
             try:
-                run = jax.jit(_load_or_export(fun, key, static, treedef, leaves).call)
+                run = jax.jit(_load_or_export(fun, key, static, treedef, leaves).call,
+                              compiler_options=options())
             except Exception:  # e.g. a tree jax.export cannot describe: the plain path
-                run = lambda *xs: jitted(*eqx.combine(  # noqa: E731
+                run = lambda *xs: jitted()(*eqx.combine(  # noqa: E731
                     jax.tree.unflatten(treedef, list(xs)), static))
             _LOADED[fast] = run
         return run(*leaves)

@@ -280,6 +280,8 @@ def test_dead_peer_ends_the_job_in_bounded_time(tmp_path):
      "expected this process's id: a whole number >= 0"),
     (["--distributed", "--coordinator", "localhost:1", "--distributed-timeout", "0"], {},
      "field --distributed-timeout = '0': expected seconds to wait"),
+    (["--distributed", "--resume", "--out", "s.json"], {}, "field --resume and --distributed:"
+     " expected either --resume or --distributed"),
 ])
 def test_bad_cluster_options_are_refused_naming_the_option(args, env, said, monkeypatch,
                                                            capsys):
@@ -287,8 +289,10 @@ def test_bad_cluster_options_are_refused_naming_the_option(args, env, said, monk
 
     for k, v in env.items():
         monkeypatch.setenv(k, v)
-    for cmd in (["surface", "m151a1"], ["tune", "m151a1", "--terrain", "ROUND6", "--out",
-                                        "x.veh"]):
+    cmds = [["surface", "m151a1"]]
+    if "--resume" not in args:
+        cmds.append(["tune", "m151a1", "--terrain", "ROUND6", "--out", "x.veh"])
+    for cmd in cmds:
         assert main([*cmd, *args]) == 2
         assert said in capsys.readouterr().err
 
