@@ -28,9 +28,9 @@ flat batch of ``(road, speed)`` pairs.  How runs of different lengths share a ba
   every process before anything else touches JAX; ``jax.devices()`` then lists every
   process's devices and the same code shards the batch over all of them: every process
   builds the same full chunk (each must run the same sweep with the same arguments, as
-  JAX's multi-controller model requires), ``device_put`` keeps each process's slice, and
-  each chunk's metrics are gathered back to every process
-  (:func:`ridejax.distributed.to_host`).  ``tests/test_distributed.py`` checks that 2
+  JAX's multi-controller model requires) and places only its own slice
+  (:func:`ridejax.distributed.put`), and each chunk's metrics are gathered back to every
+  process (:func:`ridejax.distributed.to_host`).  ``tests/test_distributed.py`` checks that 2
   and 3 processes give the numbers of one.
 
 Metrics per run (:func:`ride_metrics`): time-domain absorbed power (W), raw peak g,
