@@ -5,8 +5,8 @@ Every process runs the same command (or script) with the same arguments and file
 before anything starts JAX's backend.  ``jax.devices()`` then lists every process's
 devices, and :mod:`ridejax.sweep` lays each chunk's batch axis over all of them (one
 1-D mesh, axis ``"batch"``): every process builds the same full chunk from the same
-inputs, ``jax.device_put`` onto the global ``NamedSharding`` keeps each process's own
-slice (no data is sent), each device runs its runs, and the chunk's metrics are gathered
+inputs, :func:`put` makes each global array from each process's own slices of it (no
+data is sent), each device runs its runs, and the chunk's metrics are gathered
 to every process (:func:`to_host`, ``multihost_utils.process_allgather``) so that every
 process takes the same next decision (chunk order, refinement brackets).  Process 0
 (:func:`is_main`) alone prints and writes; the command line silences the others'
@@ -20,8 +20,8 @@ Where the cluster comes from, first found first used, per value:
 3. JAX's detection of the cluster it runs in (SLURM, Open MPI, Cloud TPU).
 
 On CPU the cross-process collectives are gloo's (``jax_cpu_collectives_implementation``),
-chosen here.  Needs jax and jaxlib 0.4.34 or later (gloo collectives on CPU); tested
-with 0.10.2.
+chosen here.  Needs jax and jaxlib 0.4.35 or later (this project's floor; gloo
+collectives on CPU came in 0.4.34); tested with 0.10.2.
 
 Faults end the job in bounded time: when the processes have not all joined within
 ``timeout_s`` (default :data:`DEFAULT_TIMEOUT_S`, or :data:`ENV_TIMEOUT`), each waiting
