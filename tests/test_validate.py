@@ -756,6 +756,11 @@ def _write_calls(tree):
                     yield node, "open for writing"
 
 
+# Functions that re-point the standard streams at descriptors (a duplicate of standard
+# output, /dev/null): they open streams, not files a command writes.
+_STREAM_ROUTING = {("ridejax/commands/_shared.py", "_route_output")}
+
+
 def _to_memory(call, owner, ast) -> bool:
     """The call writes into a name bound to ``io.BytesIO()`` / ``io.StringIO()`` (a
     buffer that is then written with ridejax._io)."""
@@ -814,7 +819,9 @@ def test_no_pickles_and_no_bare_writes_in_the_package():
             renames = owner is not None and any(
                 isinstance(n, ast.Attribute) and n.attr == "replace"
                 and getattr(n.value, "id", "") == "os" for n in ast.walk(owner))
-            if not renames and not _to_memory(call, owner, ast):
+            streams = owner is not None and (
+                str(path.relative_to(REPO)), owner.name) in _STREAM_ROUTING
+            if not renames and not streams and not _to_memory(call, owner, ast):
                 offenders.append(f"{where}: {what} not through ridejax._io")
     assert not offenders, "write atomically with ridejax._io:\n" + "\n".join(offenders)
 

@@ -390,10 +390,12 @@ def _route_output(process_id: int, args, outputs) -> None:
         if fd is not None:
             kept = os.dup(fd)
             os.dup2(sys.stderr.fileno(), fd)
-            sys.stdout = open(kept, "w", encoding=sys.stdout.encoding,  # noqa: SIM115
-                              errors=sys.stdout.errors, closefd=True)
+            # Streams on descriptors, not files the command writes (those go
+            # through ridejax._io).
+            sys.stdout = os.fdopen(kept, "w", encoding=sys.stdout.encoding,
+                                   errors=sys.stdout.errors, closefd=True)
         return
-    devnull = open(os.devnull, "w")  # noqa: SIM115
+    devnull = os.fdopen(os.open(os.devnull, os.O_WRONLY), "w")
     if fd is not None:
         os.dup2(devnull.fileno(), fd)
     sys.stdout = devnull
