@@ -45,7 +45,8 @@ from .errors import InputError, RidejaxError
 
 __all__ = ["ENV_COORDINATOR", "ENV_NUM_PROCESSES", "ENV_PROCESS_ID", "ENV_TIMEOUT",
            "DEFAULT_TIMEOUT_S", "Cluster", "DistributedError", "initialize", "is_main",
-           "is_distributed", "process_label", "put", "to_host", "failure_message"]
+           "is_distributed", "is_shared", "process_label", "put", "to_host", "from_main",
+           "failure_message"]
 
 ENV_COORDINATOR = "RIDEJAX_COORDINATOR"
 """Environment variable: the coordinator's ``HOST:PORT`` (process 0's host)."""
@@ -263,6 +264,112 @@ def is_main() -> bool:
     import jax
 
     return not is_distributed() or jax.process_index() == 0
+
+
+def is_shared() -> bool:
+    """Whether this process is one of several (joined, more than one process): then a
+    decision only process 0 can take (its files) is taken there (:func:`from_main`)."""
+    if not is_distributed():
+        return False
+    import jax
+
+    return jax.process_count() > 1
+
+
+class _Repr:
+    """A value that prints as the text it was sent as (an error's value, re-made)."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+    def __repr__(self) -> str:
+        return self.text
+
+
+def _error_fields(e: InputError) -> dict:
+    return {"expected": e.expected, "file": e.file, "card": e.card,
+            "columns": None if e.columns is None else list(e.columns), "field": e.field,
+            "value": None if e.value is None else repr(e.value)}
+
+
+def _error_of(d: dict) -> InputError:
+    return InputError(d["expected"], file=d["file"], card=d["card"],
+                      columns=None if d["columns"] is None else tuple(d["columns"]),
+                      field=d["field"], value=None if d["value"] is None else _Repr(d["value"]))
+
+
+def _broadcast_bytes(blob: bytes | None) -> bytes:
+    """Process 0's ``blob`` in every process (``None`` elsewhere): its length, then its
+    bytes, each one ``broadcast_one_to_all`` of uint8 (exact: the sum of one process's
+    bytes and the others' zeros, whatever the x64 setting)."""
+    import numpy as np
+    from jax.experimental import multihost_utils
+
+    n = np.frombuffer(len(blob).to_bytes(8, "little") if blob is not None else bytes(8),
+                      np.uint8)
+    n = int.from_bytes(np.asarray(multihost_utils.broadcast_one_to_all(n), np.uint8)
+                       .tobytes(), "little")
+    data = (np.frombuffer(blob, np.uint8) if blob is not None else np.zeros(n, np.uint8))
+    return np.asarray(multihost_utils.broadcast_one_to_all(data), np.uint8).tobytes()
+
+
+def from_main(decide):
+    """``decide()`` in process 0 alone, its outcome in every process.
+
+    ``decide`` returns ``(meta, arrays)``: a JSON value and a list of NumPy arrays (sent
+    as their bytes: every bit kept, NaN payloads and signed zeros included).  Within one
+    process (or not joined) it is just ``decide()``.  Across processes it is a
+    collective: every process calls it at the same point; process 0 runs ``decide`` and
+    sends the outcome in two ``broadcast_one_to_all`` (a length, then the bytes), so the
+    others need not know its size.  When ``decide`` raises in process 0, the others get
+    the error too, instead of waiting at their next collective for a process that has
+    stopped: an :class:`~ridejax.errors.InputError` is raised again in every process
+    with the same message (the command line's exit status 2 everywhere); any other error
+    is raised in process 0 and as a :class:`DistributedError` naming it in the others.
+
+    Returns:
+        ``(meta, arrays)``, process 0's.
+    """
+    if not is_shared():
+        return decide()
+    import json
+
+    import jax
+    import numpy as np
+
+    if jax.process_index() == 0:
+        raised = None
+        try:
+            meta, arrays = decide()
+            arrays = [np.ascontiguousarray(a) for a in arrays]
+            head = {"meta": meta, "arrays": [[a.dtype.str, list(a.shape)] for a in arrays]}
+        except InputError as e:
+            raised, arrays = e, []
+            head = {"error": _error_fields(e)}
+        except Exception as e:
+            raised, arrays = e, []
+            head = {"failed": f"{type(e).__name__}: {_first_line(e)}"}
+        text = json.dumps(head).encode()
+        _broadcast_bytes(len(text).to_bytes(8, "little") + text
+                         + b"".join(a.tobytes() for a in arrays))
+        if raised is not None:
+            raise raised
+        return meta, arrays
+    blob = _broadcast_bytes(None)
+    size = int.from_bytes(blob[:8], "little")
+    head = json.loads(blob[8:8 + size])
+    if "error" in head:
+        raise _error_of(head["error"])
+    if "failed" in head:
+        raise DistributedError(f"{process_label()}: process 0 failed where it decides for "
+                               f"every process: {head['failed']}")
+    arrays, at = [], 8 + size
+    for dtype, shape in head["arrays"]:
+        dt = np.dtype(dtype)
+        n = dt.itemsize * int(np.prod(shape, dtype=np.int64))
+        arrays.append(np.frombuffer(blob[at:at + n], dt).reshape(shape).copy())
+        at += n
+    return head["meta"], arrays
 
 
 def process_label() -> str:

@@ -141,6 +141,7 @@ class Journal:
 
     def __init__(self, path, fingerprint: dict, *, resume: bool, words: dict | None = None):
         from ._io import atomic_write_text
+        from .distributed import from_main, is_main, is_shared
 
         self.path = Path(path)
         self.fingerprint = json.loads(json.dumps(fingerprint))  # as it reads back
@@ -148,12 +149,23 @@ class Journal:
         self.dropped = 0  # damaged or incomplete trailing lines dropped on reading
         self.records: list[dict] = []
         self.appended = 0  # chunks recorded by this process
-        if resume and self.path.exists():
-            self._read(words)
-            self.resumed = True
-        else:
-            atomic_write_text(self.path, _line({"kind": "header", "format": FORMAT,
-                                                "fingerprint": self.fingerprint}))
+        # Several processes: process 0 alone reads and writes the file (the others may
+        # not see its file system); what it found is sent to them (from_main).
+        self.shared = is_shared()
+        self.main = is_main()
+
+        def decide():
+            if resume and self.path.exists():
+                self._read(words)
+                self.resumed = True
+            else:
+                atomic_write_text(self.path, _line({"kind": "header", "format": FORMAT,
+                                                    "fingerprint": self.fingerprint}))
+            return {"resumed": self.resumed, "dropped": self.dropped,
+                    "held": self.chunks_held()}, []
+
+        meta, _ = from_main(decide) if self.shared else decide()
+        self.resumed, self.dropped, self._held = meta["resumed"], meta["dropped"], meta["held"]
         self._sections: dict[str, GridJournal] = {}
 
     def _read(self, words):
@@ -186,7 +198,9 @@ class Journal:
         return self._sections[name]
 
     def append(self, payload: dict) -> None:
-        """One record, in one write, on disk before this returns."""
+        """One record, in one write, on disk before this returns (process 0's alone)."""
+        if not self.main:
+            return
         data = _line(payload).encode()
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
         try:
@@ -199,6 +213,8 @@ class Journal:
 
     def remove(self) -> None:
         """Delete the file (once the results it holds are saved elsewhere)."""
+        if not self.main:
+            return
         try:
             self.path.unlink()
         except FileNotFoundError:
@@ -206,6 +222,8 @@ class Journal:
 
     def chunks_held(self) -> int:
         """Chunks the journal held when it was opened (resumed)."""
+        if hasattr(self, "_held"):
+            return self._held
         return sum(1 for r in self.records if r.get("kind") == "chunk")
 
     def chunks(self) -> int:
@@ -248,28 +266,86 @@ class GridJournal:
         self.journal, self.name = journal, name
         self.fingerprint: dict | None = None
         self.chunks: dict[int, dict] = {}
+        self._agreed: dict[int, dict] | None = None  # across processes: see agree()
         self._began = False
 
     def begin(self, fingerprint: dict) -> None:
         """Check the grid against the journal (or record it): before its first chunk.
 
+        Across processes, process 0 checks (and records) and the others take its
+        outcome, the refusal included (:func:`ridejax.distributed.from_main`).
+
         Raises:
             InputError: naming what differs, when the journal holds this grid made from
                 other numbers.
         """
+        from .distributed import from_main
+
         fp = json.loads(json.dumps(fingerprint))
-        held = [r for r in self.journal.records if r.get("grid") == self.name]
-        head = next((r for r in held if r["kind"] == "grid"), None)
-        if head is None:
-            self.journal.append({"kind": "grid", "grid": self.name, "fingerprint": fp})
+
+        def decide():
+            held = [r for r in self.journal.records if r.get("grid") == self.name]
+            head = next((r for r in held if r["kind"] == "grid"), None)
+            if head is None:
+                self.journal.append({"kind": "grid", "grid": self.name, "fingerprint": fp})
+            else:
+                diff = _differences(head.get("fingerprint", {}), fp, _GRID_WORDS)
+                if diff:
+                    raise InputError(f"the {self.name} grid of the run that wrote the "
+                                     "journal, to resume it; these differ: "
+                                     + "; ".join(diff),
+                                     file=str(self.journal.path), field="--resume")
+                self.chunks = {int(r["chunk"]): r for r in held if r["kind"] == "chunk"}
+            return None, []
+
+        if self.journal.shared:
+            from_main(decide)
         else:
-            diff = _differences(head.get("fingerprint", {}), fp, _GRID_WORDS)
-            if diff:
-                raise InputError(f"the {self.name} grid of the run that wrote the journal, to "
-                                 "resume it; these differ: " + "; ".join(diff),
-                                 file=str(self.journal.path), field="--resume")
-            self.chunks = {int(r["chunk"]): r for r in held if r["kind"] == "chunk"}
+            decide()
         self.fingerprint, self._began = fp, True
+
+    def agree(self, chunk_runs) -> None:
+        """Across processes, before the first chunk: every process takes process 0's
+        finished chunks (``chunk_runs[k]``: the runs of chunk ``k`` of the schedule).
+
+        Process 0 checks each journaled chunk's runs against the schedule (the refusal of
+        :meth:`get`, in every process) and sends which chunks are finished (a mask, one
+        byte a chunk) and their values (one float64 array of runs x metrics), bit for
+        bit; :meth:`get` then answers from them in every process alike.  Within one
+        process it does nothing (:meth:`get` reads the records).
+        """
+        if not self.journal.shared:
+            return
+        from .distributed import from_main
+
+        runs = [np.asarray(r, dtype=int) for r in chunk_runs]
+
+        def decide():
+            names, mask, rows = None, np.zeros(len(runs), np.uint8), []
+            for k, dest in enumerate(runs):
+                got = self._held_chunk(k, dest)
+                if got is None:
+                    continue
+                if names is None:
+                    names = list(got)
+                if list(got) != names:
+                    raise InputError(f"chunk {k} of the {self.name} grid holding the "
+                                     f"metrics {names} as the journal's other chunks (it "
+                                     f"holds {list(got)}: --force without --resume starts "
+                                     "again)", file=str(self.journal.path), field="--resume")
+                mask[k] = 1
+                rows.append(np.stack([np.asarray(got[n], float).reshape(dest.size)
+                                      for n in names], axis=1))
+            values = (np.concatenate(rows) if rows else np.zeros((0, 0), float))
+            return {"metrics": names or []}, [mask, np.ascontiguousarray(values, "<f8")]
+
+        meta, (mask, values) = from_main(decide)
+        names, at, self._agreed = meta["metrics"], 0, {}
+        for k, dest in enumerate(runs):
+            if mask[k]:
+                block = values[at:at + dest.size]
+                self._agreed[k] = {n: block[:, j].astype(float) for j, n in enumerate(names)}
+                at += dest.size
 
     def get(self, k: int, runs: np.ndarray) -> dict | None:
         """Chunk ``k``'s metrics ``{name: (n,) array}`` if journaled, else None.
@@ -278,6 +354,12 @@ class GridJournal:
             InputError: when the journal's chunk ``k`` holds other runs (a journal
                 edited by hand, or from another schedule).
         """
+        if self._agreed is not None:
+            got = self._agreed.get(int(k))
+            return None if got is None else {n: v.copy() for n, v in got.items()}
+        return self._held_chunk(k, runs)
+
+    def _held_chunk(self, k: int, runs: np.ndarray) -> dict | None:
         rec = self.chunks.get(int(k))
         if rec is None:
             return None

@@ -513,7 +513,9 @@ class Plan:
         ``journal`` (a :class:`ridejax.journal.GridJournal`, begun) is asked for each
         chunk of the schedule first: a chunk it holds is taken from it (its steps still
         counted, so the accounting equals an uninterrupted run's), any other is run and
-        recorded in it.
+        recorded in it.  Across processes, every process takes process 0's journaled
+        chunks (:meth:`~ridejax.journal.GridJournal.agree`), so all run the same
+        remaining chunks in lockstep.
 
         Returns:
             ``{metric: (E,) numpy array}`` (``out``).
@@ -527,6 +529,9 @@ class Plan:
         if self.runtime_steps:
             self.useful_steps += int(run_steps(self.vehicle, self.lengths_ft[ti], v,
                                                self.dt).sum())
+        if journal is not None:  # across processes: process 0's finished chunks, in all
+            journal.agree([order[k * c:min((k + 1) * c, total)]
+                           for k in range(self.n_chunks(total))])
         for k in range(self.n_chunks(total)):
             # The last chunk is padded by repeating its final run: one shape for all.
             idx = order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]

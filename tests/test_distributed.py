@@ -280,8 +280,6 @@ def test_dead_peer_ends_the_job_in_bounded_time(tmp_path):
      "expected this process's id: a whole number >= 0"),
     (["--distributed", "--coordinator", "localhost:1", "--distributed-timeout", "0"], {},
      "field --distributed-timeout = '0': expected seconds to wait"),
-    (["--distributed", "--resume", "--out", "s.json"], {}, "field --resume and --distributed:"
-     " expected either --resume or --distributed"),
 ])
 def test_bad_cluster_options_are_refused_naming_the_option(args, env, said, monkeypatch,
                                                            capsys):
@@ -289,10 +287,8 @@ def test_bad_cluster_options_are_refused_naming_the_option(args, env, said, monk
 
     for k, v in env.items():
         monkeypatch.setenv(k, v)
-    cmds = [["surface", "m151a1"]]
-    if "--resume" not in args:
-        cmds.append(["tune", "m151a1", "--terrain", "ROUND6", "--out", "x.veh"])
-    for cmd in cmds:
+    for cmd in (["surface", "m151a1"], ["tune", "m151a1", "--terrain", "ROUND6", "--out",
+                                       "x.veh"]):
         assert main([*cmd, *args]) == 2
         assert said in capsys.readouterr().err
 
@@ -303,3 +299,138 @@ def test_sensitivity_splits_only_its_surface(capsys):
     assert main(["sensitivity", "m151a1", "BUMPS3", "--distributed"]) == 2
     assert ("field --distributed: expected --distributed with the surface gradient "
             "(--terrain ... --limit)") in capsys.readouterr().err
+
+
+# --resume across processes: the real command line in each process, saying on stderr
+# which chunk it recorded (GridJournal.put: process 0 writes it, the others do not);
+# with "wait" first it then waits there, to be killed by the test.
+_JOURNALING = textwrap.dedent("""
+    import sys, time
+    import ridejax.cli, ridejax.journal as jr
+    wait = sys.argv.pop(1) == "wait"
+    put = jr.GridJournal.put
+    def put_and_say(self, k, *a, **kw):
+        put(self, k, *a, **kw)
+        print(f"journaled {k}", file=sys.stderr, flush=True)
+        if wait:
+            time.sleep(600)
+    jr.GridJournal.put = put_and_say
+    sys.argv = ["ridejax", *sys.argv[1:]]
+    ridejax.cli.entry()
+""")
+
+_SURFACE = ["surface", "m151a1", "--terrain", "ROUND6", "BUMP6", "--speeds", "5,10,15,20",
+            "--chunk-size", "2", "--no-progress"]  # 8 runs, 4 chunks of 2 (one a device)
+
+_TIMING = {"wall_s", "grid_wall_s", "refine_wall_s"}
+"""The only fields of the --out file a resumed run may change (wall times)."""
+
+
+def _results(path) -> str:
+    """The --out file without its timing fields, as canonical text (each float compared
+    by its exact repr, NaN equal to NaN)."""
+    found = set()
+
+    def strip(x):
+        if isinstance(x, dict):
+            found.update(k for k in x if k in _TIMING)
+            return {k: strip(v) for k, v in x.items() if k not in _TIMING}
+        return [strip(v) for v in x] if isinstance(x, list) else x
+
+    text = json.dumps(strip(json.loads(path.read_text())), sort_keys=True)
+    assert found == _TIMING, found
+    return text
+
+
+def _journal_chunks(path) -> list[int]:
+    """The chunk indices of a journal's valid records (its documented line format)."""
+    import hashlib
+
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_bytes().split(b"\n")[1:-1]:
+        digest, _, text = line.partition(b" ")
+        if hashlib.sha256(text).hexdigest()[:16].encode() != digest:
+            break
+        rec = json.loads(text)
+        if rec["kind"] == "chunk":
+            out.append(rec["chunk"])
+    return out
+
+
+def _two(tmp_path, out, *extra, wait=False, timeout=60):
+    port = _free_port()
+    return [[sys.executable, "-c", _JOURNALING, "wait" if wait else "go", *_SURFACE,
+             "--out", str(out), *extra, *_cluster(2, i, port, timeout=timeout)]
+            for i in range(2)]
+
+
+def _made(err: str, prefix: str = "") -> list[int]:
+    return [int(m) for m in re.findall(rf"^{re.escape(prefix)}journaled (\d+)$", err, re.M)]
+
+
+@pytest.mark.slow
+def test_a_killed_two_process_surface_resumes_to_the_uninterrupted_file(tmp_path):
+    """Both processes killed (SIGKILL) once process 0's journal holds chunk 0; the same
+    two-process command with --resume runs only chunks 1-3, in both processes, and
+    writes the file an uninterrupted two-process run writes (every field but the wall
+    times identical: the journaled chunk's values are sent from process 0 bit for bit)."""
+    from ridejax.journal import journal_path
+
+    ref, out = tmp_path / "ref.json", tmp_path / "surface.json"
+    j = journal_path(out)
+    with _started(_two(tmp_path, ref), _env(1), tmp_path) as procs:
+        res = _finish(procs, TIMEOUT_S)
+    for i, (rc, _, err) in enumerate(res):
+        assert rc == 0, f"process {i}: {err[-3000:]}"
+    assert _made(res[0][2]) == _made(res[1][2], "process 1: ") == [0, 1, 2, 3]
+    assert json.loads(ref.read_text())["terrains"]["devices"] == 2
+
+    t0 = time.monotonic()
+    with _started(_two(tmp_path, out, wait=True), _env(1), tmp_path) as procs:
+        while _journal_chunks(j) != [0]:  # process 0 waits after writing chunk 0
+            assert time.monotonic() - t0 < TIMEOUT_S and procs[0].poll() is None, \
+                procs[0].communicate()[1][-3000:]
+            time.sleep(0.2)
+        for p in procs:
+            os.killpg(p.pid, signal.SIGKILL)
+        res = _finish(procs, 60)
+    assert [rc for rc, _, _ in res] == [-signal.SIGKILL] * 2
+    assert not out.exists() and _journal_chunks(j) == [0]
+
+    with _started(_two(tmp_path, out, "--resume"), _env(1), tmp_path) as procs:
+        res = _finish(procs, TIMEOUT_S)
+    for i, (rc, _, err) in enumerate(res):
+        assert rc == 0, f"process {i}: {err[-3000:]}"
+    (_, _, err0), (_, _, err1) = res
+    assert f"resuming from {j}: 1 chunk(s) finished earlier are not run again" in err0, err0
+    assert "resuming" not in err1  # process 0 says it: the journal is on its host
+    assert _made(err0) == _made(err1, "process 1: ") == [1, 2, 3]  # in lockstep
+    assert _results(out) == _results(ref)
+    assert not j.exists()
+
+
+def test_a_resume_refused_by_process_0_ends_every_process_naming_what_differs(tmp_path):
+    """Process 0 alone reads the journal; its refusal (another run's journal) is sent to
+    the others, so both end with the same message and exit status 2, never a hang at a
+    collective process 0 never reaches.  No chunk runs (the check comes first)."""
+    from ridejax.journal import Journal, journal_path
+
+    out = tmp_path / "surface.json"
+    j = journal_path(out)
+    Journal(j, {"command": "surface", "--speeds": [5.0, 10.0]}, resume=False)
+    before = j.read_bytes()
+    t0 = time.monotonic()
+    with _started(_two(tmp_path, out, "--resume", timeout=20), _env(1), tmp_path) as procs:
+        (rc0, out0, err0), (rc1, out1, err1) = _finish(procs, 120)
+    assert time.monotonic() - t0 < 100
+    said = (f"ridejax surface: error: {j}: field --resume: expected the inputs of the run "
+            "that wrote the journal, to resume it; these differ: ")
+    assert (rc0, out0) == (2, ""), err0[-3000:]
+    assert (rc1, out1) == (2, ""), err1[-3000:]
+    line0 = next(x for x in err0.splitlines() if x.startswith(said))
+    assert "--speeds" in line0 and "Traceback" not in err0 + err1
+    assert f"process 1: {line0}" in err1.splitlines(), err1[-3000:]
+    assert _made(err0) == _made(err1, "process 1: ") == []
+    assert j.read_bytes() == before

@@ -337,10 +337,6 @@ def start_distributed(args, outputs=("out",)):
                                  "a --distributed run joins)", field=flag,
                                  value=getattr(args, attr))
         return None
-    if getattr(args, "resume", False):
-        raise InputError("either --resume or --distributed: a journal is resumed by one "
-                         "process (the others would run its finished chunks again)",
-                         field="--resume and --distributed")
     from ..distributed import initialize
 
     cluster = initialize(args.coordinator, args.num_processes, args.process_id,

@@ -382,27 +382,37 @@ def run(args) -> int:
         raise InputError("--out FILE with --resume (the journal it continues is "
                          "FILE.partial)", field="--resume")
     jpath = journal_path(args.out) if args.out else None
-    held = jpath is not None and (jpath.exists() or jpath.is_symlink())
     inputs = [vehicle_file(args.vehicle), *(f for s in specs for f in terrain_files(s))]
-    if held and not args.resume and not args.force:
-        from .._io import refuse_overwrite
-        from ..journal import chunks_in
 
-        refuse_overwrite(jpath, *inputs, field="--out's journal")
-        n = chunks_in(jpath)
-        if n is None:
-            raise InputError("no file there: it is the --out file's journal, and this "
-                             "is no ridejax journal (--force replaces it)", file=str(jpath),
-                             field="--out")
-        if n:  # a journal with no finished chunk holds nothing to lose
-            raise InputError("no journal of an unfinished run (this one holds the "
-                             f"{n} finished chunk(s) of a surface that did not finish: "
-                             "--resume continues it, --force discards it and starts again)",
-                             file=str(jpath), field="--out")
-    # The journal is always allowed to exist here (the rule above); resuming one, the
-    # --out file may be replaced: the run that wrote the journal was allowed to.
-    guard(args, {"--out": args.out, "--out's journal": jpath, "--plot": args.plot}, inputs,
-          append=("--out's journal", *(("--out",) if args.resume and held else ())))
+    def check_outputs():
+        held = jpath is not None and (jpath.exists() or jpath.is_symlink())
+        if held and not args.resume and not args.force:
+            from .._io import refuse_overwrite
+            from ..journal import chunks_in
+
+            refuse_overwrite(jpath, *inputs, field="--out's journal")
+            n = chunks_in(jpath)
+            if n is None:
+                raise InputError("no file there: it is the --out file's journal, and this "
+                                 "is no ridejax journal (--force replaces it)",
+                                 file=str(jpath), field="--out")
+            if n:  # a journal with no finished chunk holds nothing to lose
+                raise InputError("no journal of an unfinished run (this one holds the "
+                                 f"{n} finished chunk(s) of a surface that did not finish: "
+                                 "--resume continues it, --force discards it and starts "
+                                 "again)", file=str(jpath), field="--out")
+        # The journal is always allowed to exist here (the rule above); resuming one, the
+        # --out file may be replaced: the run that wrote the journal was allowed to.
+        guard(args, {"--out": args.out, "--out's journal": jpath, "--plot": args.plot},
+              inputs, append=("--out's journal", *(("--out",) if args.resume and held
+                                                   else ())))
+        return None, []
+
+    # Across processes the user's files are process 0's (the others write to a private
+    # folder): it applies the rules, and a refusal ends every process alike.
+    from ..distributed import from_main
+
+    from_main(check_outputs)
     vehicle = load_vehicle(args.vehicle)
     dt = args.dt
     speeds = parse_speeds(args.speeds, "--speeds")
@@ -446,7 +456,9 @@ def run(args) -> int:
     if jpath is not None:
         fp, words = _fingerprint(args, specs, speeds, heights, ospeeds, rms)
         journal = Journal(jpath, fp, resume=args.resume, words=words)
-        if args.resume and not journal.resumed:
+        if not journal.main:  # process 0 says it (the journal is on its host)
+            pass
+        elif args.resume and not journal.resumed:
             print(f"ridejax surface: no journal {jpath} to resume: starting from the "
                   "beginning", file=sys.stderr)
         elif journal.resumed:
