@@ -32,6 +32,16 @@ On resume a grid evaluates the same schedule (the same chunks, in the same order
 skips the chunks the journal holds, so every result is bit-identical to an
 uninterrupted run.  The refinement of the crossings after the grid is not journaled:
 it is deterministic given the grid and is re-done (seconds).
+
+Across processes (:mod:`ridejax.distributed`; ``surface --distributed``): process 0 alone
+reads and writes the file (the others may not share its file system: theirs is never
+opened), and every decision it takes from the file reaches the others through
+:func:`ridejax.distributed.from_main`: the header's check at opening (a refusal ends
+every process with the same message), each grid's check in :meth:`GridJournal.begin`,
+and, before the grid's first chunk, which chunks are finished and their values
+(:meth:`GridJournal.agree`: a mask and the values' float64 bytes, bit for bit), so that
+every process skips the same chunks, runs the others in lockstep and takes the same
+refinement steps.
 """
 
 from __future__ import annotations

@@ -11,6 +11,10 @@ same runs in both cases (the chunk size depends on the global device count only)
 numbers agree to rounding; the sweep's own tests hold a run in a batch to a run alone at
 1e-12 too.  Every child is started in its own process group and killed (group and all)
 when the test ends, passes or fails, and every wait has a timeout.
+
+``--resume`` across processes: two processes killed mid-surface and resumed write the
+file an uninterrupted two-process run writes (every field but the wall times identical,
+the bar of ``tests/test_resume.py``), and process 0's refusal of a journal ends both.
 """
 
 from __future__ import annotations

@@ -31,7 +31,9 @@ FILE is the one an uninterrupted run writes (every value identical; only the wal
 times differ).  The journal records what the results are made from (the vehicle and
 terrain files' contents, speeds, limits, obstacle and --rms options, --dt, --chunk-size,
 --memory-mb, refinement options, the device count and the ridejax/JAX versions);
---resume with other inputs is refused, naming what differs.
+--resume with other inputs is refused, naming what differs.  With --distributed the
+journal is process 0's (on its host, beside its --out file): it alone reads and writes
+it, and tells the other processes which chunks are finished.
 
 With --rms R1,R2,... (instead of --terrain), the terrains are --realizations seeded random
 courses per RMS level (ridejax.random_profile; each course's seed derived from --seed,
