@@ -402,6 +402,27 @@ def test_a_killed_two_process_surface_resumes_to_the_uninterrupted_file(tmp_path
         res = _finish(procs, 60)
     assert [rc for rc, _, _ in res] == [-signal.SIGKILL] * 2
     assert not out.exists() and _journal_chunks(j) == [0]
+    before = j.read_bytes()
+
+    # Process 0's refusals end both processes alike, the journal left as it was: the
+    # unfinished journal without --resume (the output rule), and a resume whose grid is
+    # made differently (two devices a process: the chunk size rounds up to 4; the
+    # command's own options equal, so this is the grid's check, not the header's).
+    for extra, devices, said in (
+            ([], 1, "--resume continues it, --force discards it"),
+            (["--resume"], 2, "the terrain grid of the run that wrote the journal, to "
+                              "resume it; these differ: ")):
+        with _started(_two(tmp_path, out, *extra, timeout=20), _env(devices),
+                      tmp_path) as procs:
+            (rc0, _, err0), (rc1, _, err1) = _finish(procs, 120)
+        assert (rc0, rc1) == (2, 2), (err0[-2000:], err1[-2000:])
+        line0 = next((x for x in err0.splitlines()
+                      if x.startswith("ridejax surface: error: ") and said in x), err0)
+        assert f"process 1: {line0}" in err1.splitlines(), (line0, err1[-3000:])
+        assert _made(err0) == _made(err1, "process 1: ") == []
+        assert j.read_bytes() == before and not out.exists()
+    assert ("the number of devices (on CPU, XLA_FLAGS=--xla_force_host_platform_device_count"
+            "=N sets it) (journal 2, now 4)") in line0, line0
 
     with _started(_two(tmp_path, out, "--resume"), _env(1), tmp_path) as procs:
         res = _finish(procs, TIMEOUT_S)
