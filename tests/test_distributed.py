@@ -459,3 +459,23 @@ def test_a_resume_refused_by_process_0_ends_every_process_naming_what_differs(tm
     assert f"process 1: {line0}" in err1.splitlines(), err1[-3000:]
     assert _made(err0) == _made(err1, "process 1: ") == []
     assert j.read_bytes() == before
+
+
+@pytest.mark.parametrize("error", [
+    dict(expected="the inputs of the run that wrote the journal", file="/x/s.json.partial",
+         field="--resume"),
+    dict(expected="a whole number", file="v.veh", card=3, columns=(11, 20), field="WS",
+         value="1.5e"),
+    dict(expected="a number", value=[1.0, float("nan")]),
+])
+def test_an_error_sent_from_process_0_reads_as_it_was_raised(error):
+    """What from_main sends of an InputError (through JSON) makes the same message in the
+    other processes, every field named as process 0 named it."""
+    from ridejax.distributed import _error_fields, _error_of
+    from ridejax.errors import InputError
+
+    e = InputError(**error)
+    again = _error_of(json.loads(json.dumps(_error_fields(e))))
+    assert isinstance(again, InputError) and str(again) == str(e)
+    assert (again.file, again.card, again.columns, again.field) == \
+        (e.file, e.card, e.columns, e.field)
