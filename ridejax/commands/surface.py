@@ -458,12 +458,11 @@ def run(args) -> int:
     if jpath is not None:
         fp, words = _fingerprint(args, specs, speeds, heights, ospeeds, rms)
         journal = Journal(jpath, fp, resume=args.resume, words=words)
-        if not journal.main:  # process 0 says it (the journal is on its host)
-            pass
-        elif args.resume and not journal.resumed:
+        said = journal.main  # process 0 says it: the journal is on its host
+        if said and args.resume and not journal.resumed:
             print(f"ridejax surface: no journal {jpath} to resume: starting from the "
                   "beginning", file=sys.stderr)
-        elif journal.resumed:
+        elif said and journal.resumed:
             dropped = ("; a damaged or incomplete last record was dropped (its chunk "
                        "runs again)"
                        if journal.dropped else "")
