@@ -247,6 +247,7 @@ _DEAD_PEER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # ~15-20 CPU-s of 2 processes; the default suite has none to spare
 def test_dead_peer_ends_the_job_in_bounded_time(tmp_path):
     """Process 1 is killed once both have joined; process 0 ends within the timeout with
     a message naming a process, never a hang."""
@@ -436,6 +437,7 @@ def test_a_killed_two_process_surface_resumes_to_the_uninterrupted_file(tmp_path
     assert not j.exists()
 
 
+@pytest.mark.slow  # ~15-20 CPU-s of 2 processes; the default suite has none to spare
 def test_a_resume_refused_by_process_0_ends_every_process_naming_what_differs(tmp_path):
     """Process 0 alone reads the journal; its refusal (another run's journal) is sent to
     the others, so both end with the same message and exit status 2, never a hang at a
