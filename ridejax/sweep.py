@@ -537,14 +537,14 @@ class Plan:
             idx = order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]
             n_keep = min(c, total - k * c)
             dest = idx[:n_keep]
-            kept = None if journal is None else journal.get(k, dest)
-            if kept is None:
+            done = None if journal is None else journal.get(k, dest)
+            if done is None:
                 # Read back whole: gathered from every process when sharded across them.
                 res = to_host(self._chunk(ti[idx], v[idx], chunk_steps[k]))
-                kept = {name: val[:n_keep] for name, val in res.items()}
+                done = {name: val[:n_keep] for name, val in res.items()}
                 if journal is not None:
-                    journal.put(k, dest, kept)
-            for name, val in kept.items():
+                    journal.put(k, dest, done)
+            for name, val in done.items():
                 if name not in out:
                     out[name] = np.full(total, np.nan)
                 out[name][dest] = val

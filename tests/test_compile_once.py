@@ -67,7 +67,7 @@ def test_exact_and_smoothed_static_solves_share_one_program():
     from ridejax.equilibrium import solve_static, static_equilibrium
     from ridejax.vehicle import physics_only
 
-    veh = physics_only(ridejax.load_vehicle("tracked6"))
+    veh = physics_only(VEH)
     solve_static(veh, EXACT)
     for sm in (DEFAULT_SMOOTHING, EXACT):
         (q, res), n = _compiles(lambda sm=sm: solve_static(veh, sm))

@@ -86,7 +86,7 @@ def test_quick_compiled_static_solve_equals_the_default_compile():
     default = {"xla_backend_optimization_level": 3}
     if "xla_cpu_use_fusion_emitters" in quick:
         default["xla_cpu_use_fusion_emitters"] = True
-    veh = physics_only(ridejax.load_vehicle("tracked6"))
+    veh = physics_only(ridejax.load_vehicle("m151a1"))
     dyn, static = eqx.partition(veh, eqx.is_array)
 
     def solve(d):
