@@ -108,6 +108,15 @@ def _load_or_export(fun, key: str, static, treedef, leaves):
     return exp
 
 
+def _top_level() -> bool:
+    """Whether no JAX trace is active (jit, grad, vmap): a call here is compiled alone."""
+    try:
+        from jax._src.core import trace_state_clean
+    except ImportError:  # pragma: no cover - private name moved: assume nested
+        return False
+    return trace_state_clean()
+
+
 def kept(fun=None, *, once: bool = False):
     """``equinox.filter_jit(fun)``, with its traced form kept on disk (see the module).
 
@@ -120,17 +129,24 @@ def kept(fun=None, *, once: bool = False):
         return functools.partial(kept, once=once)
 
     @functools.cache
-    def options() -> dict | None:
+    def quick() -> dict | None:
         # Asked at the first call, of the backend then running.
-        if not once:
-            return None
         from .xla_options import quick_compile_options
 
         return quick_compile_options() or None
 
+    def options() -> dict | None:
+        # JAX takes compile options only for a top-level jit: called inside another
+        # trace (a gradient, a jitted caller) the program is inlined into that one.
+        return quick() if once and _top_level() else None
+
     @functools.cache
+    def _jitted(opts):
+        return eqx.filter_jit(fun, compiler_options=None if opts is None else dict(opts))
+
     def jitted():
-        return eqx.filter_jit(fun, compiler_options=options())
+        opts = options()
+        return _jitted(None if opts is None else tuple(sorted(opts.items())))
 
     @functools.wraps(fun)
     def call(*args):
@@ -148,12 +164,15 @@ def kept(fun=None, *, once: bool = False):
         if run is None:
             key = _key(fun, static, treedef, leaves)
             try:
-                run = jax.jit(_load_or_export(fun, key, static, treedef, leaves).call,
-                              compiler_options=options())
+                exp = _load_or_export(fun, key, static, treedef, leaves)
+                # Top level (with the quick options when ``once``) and nested.
+                run = {True: jax.jit(exp.call, compiler_options=quick() if once else None),
+                       False: jax.jit(exp.call)}
             except Exception:  # e.g. a tree jax.export cannot describe: the plain path
-                run = lambda *xs: jitted()(*eqx.combine(  # noqa: E731
-                    jax.tree.unflatten(treedef, list(xs)), static))
+                run = None
             _LOADED[fast] = run
-        return run(*leaves)
+        if run is None:
+            return jitted()(*args)
+        return run[_top_level()](*leaves)
 
     return call

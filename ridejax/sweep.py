@@ -239,10 +239,16 @@ def _streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing, static):
 
 def _static_of(vehicle, smoothing, repl):
     """The shared static solve, replicated, for a concrete vehicle; None under a trace
-    (the kernel then solves it, and its gradient flows)."""
+    (the kernel then solves it, and its gradient flows).
+
+    Solved on the vehicle as given, not on its copy replicated over the mesh: a sharded
+    input makes another program, while this one is the validation's, already compiled."""
     if not _concrete(vehicle):
         return None
-    return jax.device_put(solve_static(vehicle, smoothing), repl)
+    static = solve_static(vehicle, smoothing)
+    if any(isinstance(x, jax.core.Tracer) for x in static):  # inside a caller's trace
+        return jax.device_put(static, repl)
+    return put(tuple(np.asarray(x) for x in static), repl)
 
 
 def _mesh(devices=None) -> jax.sharding.Mesh:
@@ -294,9 +300,9 @@ def batched_metrics(
     speeds = jax.device_put(speeds, shard)
     # Labels (name, card options) are static fields: stripped, vehicles that differ
     # only in them share the compiled kernel.
+    static = _static_of(physics_only(vehicle), smoothing, repl)
     vehicle = jax.tree.map(lambda x: jax.device_put(x, repl) if eqx.is_array(x) else x,
                            physics_only(vehicle))
-    static = _static_of(vehicle, smoothing, repl)
     if metric_fn is ride_metrics and not isinstance(n_steps, int | np.integer):
         steps = jax.device_put(jnp.asarray(n_steps, jnp.int32), repl)
         return _streaming_kernel(vehicle, roads, speeds, steps, float(dt), smoothing, static)
@@ -468,7 +474,7 @@ class Plan:
         self._repl = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
         self._vehicle = jax.tree.map(lambda x: jax.device_put(x, self._repl)
                                      if eqx.is_array(x) else x, physics_only(vehicle))
-        self._static = _static_of(self._vehicle, self.smoothing, self._repl)
+        self._static = _static_of(physics_only(vehicle), self.smoothing, self._repl)
         self._host = jax.tree.map(np.asarray, self.stacked)
 
     def _chunk(self, sel, speeds_ftps, n):

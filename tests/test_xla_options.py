@@ -97,3 +97,30 @@ def test_quick_compiled_static_solve_equals_the_default_compile():
     q_full, _ = low.compile(compiler_options=default)(dyn)
     # 1e-12 ft on a ~1 ft state: rounding (FMA contraction differs); measured 6e-17.
     np.testing.assert_allclose(np.asarray(q_quick), np.asarray(q_full), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("kept_on_disk", [False, True])
+def test_a_one_shot_program_called_inside_a_trace_is_inlined(kept_on_disk, monkeypatch):
+    """JAX takes compile options only for a top-level jit: the static solve called with a
+    concrete vehicle inside a jitted caller (a jitted gradient with respect to something
+    else, as a sweep's batch gradient is) must be inlined there, with the value it has alone;
+    with the exported programs kept on disk (the test session's cache) and without."""
+    import jax
+    import numpy as np
+
+    import ridejax
+    from ridejax import _aot
+    from ridejax.equilibrium import solve_static
+
+    if not kept_on_disk:
+        monkeypatch.setattr(_aot, "_FOLDER", [None])
+
+    from ridejax.bench_process import spread_wheels
+
+    # A structure no other test solves, so that its first call is the traced one (a
+    # program traced at top level first is reused inside the trace without complaint).
+    veh = spread_wheels(ridejax.load_vehicle("m151a1"), 3 if kept_on_disk else 5)
+    value, slope = jax.jit(jax.value_and_grad(lambda s: s * solve_static(veh)[0][0]))(2.0)
+    alone = float(solve_static(veh)[0][0])
+    np.testing.assert_allclose([float(value), float(slope)], [2.0 * alone, alone],
+                               rtol=1e-12)
