@@ -43,3 +43,28 @@ def jeep(*, linear_damper: float | None = None, tire_damping: float = JEEP_CT, d
         wheels=tuple(wheel(x) for x in JEEP_X),
         tire_diameter=jnp.asarray(diameter_in / 12.0),
     )
+
+
+def journal_chunks(path) -> list[int]:
+    """The chunk indices a sweep's journal holds (``[]`` when there is none yet), read
+    here from its documented format (``ridejax/journal.py``): lines of ``<sha256 of the
+    JSON, 16 hex> <JSON>``, the header first, up to the first line that is cut short or
+    whose checksum fails."""
+    import hashlib
+    import json
+
+    path = Path(path)
+    if not path.exists():
+        return []
+    lines = path.read_bytes().split(b"\n")
+    head = json.loads(lines[0].split(b" ", 1)[1])
+    assert head["kind"] == "header", head
+    out = []
+    for line in lines[1:-1]:  # the last element: after the last newline
+        digest, _, text = line.partition(b" ")
+        if hashlib.sha256(text).hexdigest()[:16].encode() != digest:
+            break
+        rec = json.loads(text)
+        if rec["kind"] == "chunk":
+            out.append(rec["chunk"])
+    return out

@@ -32,6 +32,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import journal_chunks
 
 from ridejax.cards import write_terrain
 from ridejax.roughness import random_profile
@@ -347,21 +348,7 @@ def _results(path) -> str:
     return text
 
 
-def _journal_chunks(path) -> list[int]:
-    """The chunk indices of a journal's valid records (its documented line format)."""
-    import hashlib
-
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_bytes().split(b"\n")[1:-1]:
-        digest, _, text = line.partition(b" ")
-        if hashlib.sha256(text).hexdigest()[:16].encode() != digest:
-            break
-        rec = json.loads(text)
-        if rec["kind"] == "chunk":
-            out.append(rec["chunk"])
-    return out
+_journal_chunks = journal_chunks
 
 
 def _two(tmp_path, out, *extra, wait=False, timeout=60):

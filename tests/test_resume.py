@@ -9,7 +9,6 @@ catalog courses, four speeds, chunks of two runs: four chunks), so the file stay
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -19,6 +18,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import journal_chunks
 
 import ridejax.journal as jr
 from ridejax.cli import main
@@ -64,22 +64,7 @@ def reference(tmp_path_factory):
     return out
 
 
-def _chunks(path) -> list[int]:
-    """The chunk indices a journal holds, read here from its documented format: lines of
-    ``<sha256 of the JSON, 16 hex> <JSON>``, the header first, up to the first line that
-    is cut short or whose checksum fails."""
-    lines = Path(path).read_bytes().split(b"\n")
-    head = json.loads(lines[0].split(b" ", 1)[1])
-    assert head["kind"] == "header", head
-    out = []
-    for line in lines[1:-1]:  # the last element: after the last newline
-        digest, _, text = line.partition(b" ")
-        if hashlib.sha256(text).hexdigest()[:16].encode() != digest:
-            break
-        rec = json.loads(text)
-        if rec["kind"] == "chunk":
-            out.append(rec["chunk"])
-    return out
+_chunks = journal_chunks
 
 
 @pytest.fixture
