@@ -148,19 +148,20 @@ def courses(tmp_path_factory):
 
 
 def _single_and_many(tmp_path, courses, n_proc, dev_each):
-    """The worker as one process (n_proc * dev_each devices) and as n_proc processes,
-    run side by side; returns (single outputs, many outputs, per-process results)."""
+    """The worker as one process (n_proc * dev_each devices), then as n_proc processes
+    (one after the other: all at once beside the other test worker held the suite's
+    memory peak); returns (single outputs, many outputs, per-process results)."""
     one, many = tmp_path / "one", tmp_path / "many"
     one.mkdir()
     many.mkdir()
     port = _free_port()
     py = [sys.executable, "-c", _WORKER]
-    with _started([py + [str(one), courses]], _env(n_proc * dev_each), tmp_path) as ref, \
-            _started([py + [str(many), courses, *_cluster(n_proc, i, port)]
-                      for i in range(n_proc)], _env(dev_each), tmp_path) as procs:
-        res = _finish(procs, TIMEOUT_S)
+    with _started([py + [str(one), courses]], _env(n_proc * dev_each), tmp_path) as ref:
         (rc1, out1, err1), = _finish(ref, TIMEOUT_S)
     assert rc1 == 0, err1[-3000:]
+    with _started([py + [str(many), courses, *_cluster(n_proc, i, port)]
+                   for i in range(n_proc)], _env(dev_each), tmp_path) as procs:
+        res = _finish(procs, TIMEOUT_S)
     for i, (rc, _, err) in enumerate(res):
         assert rc == 0, f"process {i}: {err[-3000:]}"
 
