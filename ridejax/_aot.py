@@ -135,27 +135,20 @@ def kept(fun=None, *, once: bool = False):
 
         return quick_compile_options() or None
 
-    def options() -> dict | None:
+    @functools.cache
+    def jitted(top: bool):
         # JAX takes compile options only for a top-level jit: called inside another
         # trace (a gradient, a jitted caller) the program is inlined into that one.
-        return quick() if once and _top_level() else None
-
-    @functools.cache
-    def _jitted(opts):
-        return eqx.filter_jit(fun, compiler_options=None if opts is None else dict(opts))
-
-    def jitted():
-        opts = options()
-        return _jitted(None if opts is None else tuple(sorted(opts.items())))
+        return eqx.filter_jit(fun, compiler_options=quick() if once and top else None)
 
     @functools.wraps(fun)
     def call(*args):
         if _FOLDER[0] is None:
-            return jitted()(*args)
+            return jitted(_top_level())(*args)
         dyn, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dyn)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
-            return jitted()(*args)
+            return jitted(_top_level())(*args)
         # The dict key is cheap to build (hashable pieces); the file key (a digest of
         # their text and the source) only on a first call.
         fast = (fun, treedef, _hashable(static),
@@ -165,14 +158,14 @@ def kept(fun=None, *, once: bool = False):
             key = _key(fun, static, treedef, leaves)
             try:
                 exp = _load_or_export(fun, key, static, treedef, leaves)
-                # Top level (with the quick options when ``once``) and nested.
-                run = {True: jax.jit(exp.call, compiler_options=quick() if once else None),
-                       False: jax.jit(exp.call)}
+                # Top level (with the quick options when ``once``) and nested, as jitted.
+                run = {top: jax.jit(exp.call, compiler_options=quick() if once and top
+                                    else None) for top in (True, False)}
             except Exception:  # e.g. a tree jax.export cannot describe: the plain path
                 run = None
             _LOADED[fast] = run
         if run is None:
-            return jitted()(*args)
+            return jitted(_top_level())(*args)
         return run[_top_level()](*leaves)
 
     return call

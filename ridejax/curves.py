@@ -45,7 +45,7 @@ def smooth_ramp(u: ArrayLike, width: float) -> Array:
     ``max(u, 0)`` itself, above 0 the same blend.
     """
     u = jnp.asarray(u)
-    if not _is_static(width):
+    if not is_static_width(width):
         w = jnp.asarray(width, dtype=u.dtype)
         ws = jnp.where(w > 0.0, w, 1.0)  # no 0/0 on the branch not taken
         blend = jnp.where(u <= -ws, 0.0, jnp.where(u >= ws, u, (u + ws) ** 2 / (4.0 * ws)))
@@ -57,7 +57,9 @@ def smooth_ramp(u: ArrayLike, width: float) -> Array:
     return jnp.where(u <= -w, 0.0, jnp.where(u >= w, u, inner))
 
 
-def _is_static(width) -> bool:
+def is_static_width(width) -> bool:
+    """Whether a smoothing width is a Python number (chosen when the program is traced)
+    rather than an array (chosen at run time)."""
     return isinstance(width, (int, float))
 
 
@@ -69,7 +71,7 @@ def ramp(u: ArrayLike) -> Array:
 def smooth_step(u: ArrayLike, width: float) -> Array:
     """Heaviside step ``u > 0``, or the slope of :func:`smooth_ramp` when ``width > 0``."""
     u = jnp.asarray(u)
-    if not _is_static(width):
+    if not is_static_width(width):
         w = jnp.asarray(width, dtype=u.dtype)
         ws = jnp.where(w > 0.0, w, 1.0)
         return jnp.where(w > 0.0, jnp.clip((u + ws) / (2.0 * ws), 0.0, 1.0),

@@ -52,7 +52,7 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._aot import kept
-from .curves import _is_static
+from .curves import is_static_width
 from .dynamics import (
     EXACT,
     JaxOps,
@@ -131,7 +131,7 @@ def _kinks(vehicle: Vehicle, ops: JaxOps):
     width = ops.smoothing.deflection
     # A traced width (the shared static program) always spreads; at 0 the two ends
     # coincide, which adds repeated samples and changes no bracket.
-    offsets = (0.0,) if _is_static(width) and width == 0.0 else (-width, width)
+    offsets = (0.0,) if is_static_width(width) and width == 0.0 else (-width, width)
     spread = lambda x: jnp.concatenate([x + o for o in offsets])  # noqa: E731
     rows = [spread(w.spring.x) for w in vehicle.wheels]
     rows += [spread(jnp.concatenate([jnp.zeros(1), w.tire_spring.x])) for w in vehicle.wheels]
