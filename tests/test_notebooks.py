@@ -10,6 +10,7 @@ JAX compilation cache that starts empty, as on a clean clone.  Needs the ``test`
 
 from __future__ import annotations
 
+import os
 import sys
 
 import pytest
@@ -20,6 +21,15 @@ sys.path.insert(0, str(REPO / "studies"))
 import run_notebooks  # noqa: E402
 
 NOTEBOOKS = run_notebooks.notebooks()
+
+# The test session compiles at XLA's lowest back-end level (tests/conftest.py): quicker
+# compiles, slower machine code, a gain where the runs are short.  Notebook 06's quick
+# mode runs long ones (552 runs over 401-ft courses, then four courses solved alone): its
+# kernels' run time outweighs their compile time, so its kernel compiles at XLA's default
+# level.  Measured, quick mode, box at load ~4, the same minutes: 118 s at the lowest level,
+# 54 s at the default (the compile-bound notebooks 00-04 go the other way: 208 -> 320 s).
+_DEFAULT_BACKEND_LEVEL = {"06_limit_uncertainty"}
+_LOWEST_LEVEL = "--xla_backend_optimization_level=0"
 
 
 @pytest.fixture(scope="session")
@@ -37,6 +47,9 @@ def test_every_study_is_a_notebook():
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs_in_quick_mode(path, study_out, monkeypatch):
     monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    if path.stem in _DEFAULT_BACKEND_LEVEL:
+        flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if f != _LOWEST_LEVEL]
+        monkeypatch.setenv("XLA_FLAGS", " ".join(flags))
     nb, seconds = run_notebooks.execute(path, quick=True, out=study_out, timeout=900,
                                         keep_failed=study_out / "failed" / path.name)
     text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
