@@ -49,8 +49,11 @@ def _random_states(vehicle, rng, k):
     return out
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "tracked6" else n
-                                  for n in sorted(VEHICLES)])  # tracked6: 15 s
+# The bench's baselines run the jeep; the other vehicles (tracked6 15 s, the truck 11 s:
+# each compiles the vector field of another structure) check the tandem, sprocket and
+# hitch terms of the NumPy backend, which only those vehicles have: the slow set.
+@pytest.mark.parametrize("name", [n if n == "jeep" else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in sorted(VEHICLES)])
 def test_numpy_baseline_rhs_is_vector_field(name):
     # The same equations (generalized_forces) over two backends: only the curve
     # evaluation (segment line vs sum of ramps) and sin/cos (libm vs ridejax's) differ,
