@@ -16,6 +16,7 @@ from importlib.metadata import PackageNotFoundError as _PNF
 from importlib.metadata import version as _version
 
 from . import cards as cards
+from . import catalog as catalog
 from . import curves as curves
 from . import dynamics as dynamics
 from . import integrate as integrate
@@ -29,6 +30,8 @@ from .cards import read_terrain as read_terrain
 from .cards import read_vehicle as read_vehicle
 from .cards import write_terrain as write_terrain
 from .cards import write_vehicle as write_vehicle
+from .catalog import load_terrain as load_terrain
+from .catalog import load_vehicle as load_vehicle
 from .curves import PiecewiseLinear as PiecewiseLinear
 from .dynamics import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING
 from .dynamics import EXACT as EXACT
@@ -41,8 +44,6 @@ from .integrate import make_road as make_road
 from .integrate import simulate as simulate
 from .run import RideResult as RideResult
 from .run import load_record as load_record
-from .run import load_terrain as load_terrain
-from .run import load_vehicle as load_vehicle
 from .run import ride as ride
 from .run import save_record as save_record
 from .terrain import Terrain as Terrain

@@ -303,8 +303,8 @@ def single_run(sizes: Sizes, progress, ctx: dict) -> dict:
     """Item 1: compile time and latency of one run (jeep, BUMPS3, 10 mph, default step)."""
     import jax.numpy as jnp
 
+    from .catalog import load_terrain, load_vehicle
     from .integrate import DEFAULT_DT, make_road, steps_for
-    from .run import load_terrain, load_vehicle
     from .units import MPH
 
     veh = load_vehicle("m151a1")
@@ -334,7 +334,7 @@ def _grid(vehicle, sizes: Sizes):
     import numpy as np
 
     from . import sweep
-    from .run import load_terrain
+    from .catalog import load_terrain
     from .units import MPH
 
     names = [RANDOM_TERRAINS[i % len(RANDOM_TERRAINS)] for i in range(sizes.terrains)]
@@ -374,8 +374,8 @@ def throughput(vehicle_name: str, sizes: Sizes, progress, ctx: dict) -> dict:
     import numpy as np
 
     from . import sweep
+    from .catalog import load_vehicle
     from .integrate import DEFAULT_DT
-    from .run import load_vehicle
     from .units import MPH
     from .validate import physics_only
 
@@ -445,7 +445,7 @@ def _pairs(vehicle, n_runs: int):
     import numpy as np
 
     from . import sweep
-    from .run import load_terrain
+    from .catalog import load_terrain
     from .units import MPH
 
     n_ter = min(n_runs, len(RANDOM_TERRAINS))
@@ -463,9 +463,9 @@ def _gradient_setup(sizes: Sizes, checkpoint=True):
     import numpy as np
 
     from . import metrics, sweep
+    from .catalog import load_vehicle
     from .dynamics import DEFAULT_SMOOTHING
     from .integrate import DEFAULT_DT, simulate
-    from .run import load_vehicle
     from .validate import physics_only
 
     veh = physics_only(load_vehicle("m151a1"))
@@ -614,9 +614,9 @@ def baselines(sizes: Sizes, progress, ctx: dict) -> dict:
     import numpy as np
 
     from . import _baselines
+    from .catalog import load_terrain, load_vehicle
     from .equilibrium import solve_static
     from .integrate import DEFAULT_DT, make_road, steps_for
-    from .run import load_terrain, load_vehicle
     from .units import MPH
 
     veh = load_vehicle("m151a1")
@@ -776,7 +776,7 @@ def flops(sizes: Sizes, progress, ctx: dict) -> dict:
     import jax
 
     from . import sweep
-    from .run import load_vehicle
+    from .catalog import load_vehicle
 
     out = {}
     for key in [k for k in ctx if k.startswith("hlo:")]:

@@ -13,7 +13,6 @@ written atomically (temporary file in the same folder, then renamed).
 
 from __future__ import annotations
 
-import importlib.resources
 import math
 import os
 import re
@@ -35,8 +34,6 @@ __all__ = [
     "read_vehicle",
     "format_vehicle",
     "write_vehicle",
-    "builtin_vehicle_path",
-    "builtin_vehicles",
     "parse_terrain",
     "read_terrain",
     "format_terrain",
@@ -1044,31 +1041,3 @@ def format_vehicle(vehicle: Vehicle, *, spaced: bool = False) -> str:
 def write_vehicle(vehicle: Vehicle, path: str | os.PathLike, *, spaced: bool = False) -> Path:
     """Write a classic vehicle file atomically; see :func:`format_vehicle`."""
     return atomic_write_text(path, format_vehicle(vehicle, spaced=spaced))
-
-
-# -- built-in vehicles -----------------------------------------------------------------
-
-
-def _data_dir():
-    return importlib.resources.files("ridejax") / "data"
-
-
-def builtin_vehicles() -> list[str]:
-    """Names of the vehicle files shipped in ``ridejax/data`` (e.g. ``["m151a1"]``)."""
-    return sorted(
-        p.name[: -len(".veh")] for p in _data_dir().iterdir()
-        if p.is_file() and p.name.endswith(".veh")
-    )
-
-
-def builtin_vehicle_path(name: str = "m151a1") -> Path:
-    """Path of a shipped vehicle file, e.g. the Appendix I test jeep ``"m151a1"``.
-
-    Raises:
-        InputError: no such built-in vehicle.
-    """
-    p = _data_dir() / f"{name}.veh"
-    if not p.is_file():
-        raise InputError(f"one of the built-in vehicles ({', '.join(builtin_vehicles())})",
-                         field="vehicle name", value=name)
-    return Path(str(p))

@@ -21,6 +21,9 @@ Conventions shared by every function here:
 
 Filters are discretised from their continuous-time transfer functions here, with
 numpy in float64 at trace time, and run with :func:`jax.lax.scan` from rest.
+
+Also here, for a whole run's record: :func:`record_metrics` (the run check and the six
+classic outputs of an eager :class:`~ridejax.integrate.Trajectory`).
 """
 
 from __future__ import annotations
@@ -29,11 +32,13 @@ import functools
 import math
 import operator
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
+from . import validate as _validate
 from .units import G
 
 __all__ = [
@@ -48,6 +53,7 @@ __all__ = [
     "psd",
     "psd_area",
     "psd_route_np",
+    "record_metrics",
     "rms_g",
 ]
 
@@ -671,8 +677,8 @@ def psd_route_np(accel_fps2: np.ndarray, dt: float) -> tuple[float, float]:
     """:func:`psd_area` and :func:`absorbed_power_psd_w` of one whole record, in NumPy.
 
     The same periodogram (:func:`psd`) and weighting, for eager callers that see a
-    record of a new length on every call (:func:`ridejax.run.ride`): a jitted FFT would
-    compile once per length.
+    record of a new length on every call (:func:`ridejax.run.ride`,
+    :func:`record_metrics`): a jitted FFT would compile once per length.
 
     Returns:
         ``(psd_area_fps2, absorbed_power_psd_w)``: the PSD area in ft/s^2 and the
@@ -745,3 +751,51 @@ def iso2631_wk_weighted_rms(
     """
     dt = _static_float("dt", dt)
     return jnp.sqrt(_filtered_mean_square(_as_float_signal(accel), valid, _wk_factors(), dt))
+
+
+# --------------------------------------------------------------------------- a run's record
+
+
+def _padded_record(traj):
+    """``traj`` (a :class:`~ridejax.integrate.Trajectory`) with its time axis padded to
+    the next power of two (at least 1024 samples): the tail repeats the last sample and
+    is marked invalid, which :func:`ridejax.validate.run_status` and the masked metrics
+    ignore.  An eager record of a new length would compile each of their programs again
+    (~50 programs, ~5 s a run); padded, runs of similar length share them."""
+    n = int(np.asarray(traj.ts).shape[0])
+    size = max(1024, 1 << (n - 1).bit_length())
+
+    def pad(x):
+        x = np.asarray(x)
+        return jnp.asarray(np.concatenate([x, np.repeat(x[-1:], size - n, axis=0)]))
+
+    ts = np.asarray(traj.ts)
+    tail = ts[-1] + traj.dt * np.arange(1, size - n + 1)
+    return eqx.tree_at(
+        lambda t: (t.ts, t.q, t.v, t.a, t.road, t.driver_accel, t.valid), traj,
+        (jnp.asarray(np.concatenate([ts, tail])), *(None if x is None else pad(x) for x in (
+            traj.q, traj.v, traj.a, traj.road, traj.driver_accel)),
+         jnp.asarray(np.concatenate([np.asarray(traj.valid), np.zeros(size - n, bool)]))),
+        is_leaf=lambda x: x is None)
+
+
+def record_metrics(traj) -> dict:
+    """Run check and the six classic outputs of an eager record (a
+    :class:`~ridejax.integrate.Trajectory`; the reference path's), compiled once per
+    padded size: :func:`ridejax.validate.check_run` and the masked metrics here on the
+    padded record, the PSD route in NumPy (:func:`psd_route_np`, the same periodogram)
+    on its valid samples.  Keys: ``peak_g``, ``peak_g_30hz``, ``rms_g``, ``psd_area_g``,
+    ``absorbed_power_w``, ``absorbed_power_psd_w``."""
+    padded = _padded_record(traj)
+    _validate.check_run(padded)
+    acc, valid, dt = padded.driver_accel, padded.valid, traj.dt
+    area_fps2, power_psd = psd_route_np(
+        np.asarray(traj.driver_accel)[np.asarray(traj.valid)], dt)
+    return {
+        "peak_g": float(peak_g(acc, valid)),
+        "peak_g_30hz": float(peak_g(acc, valid, lowpass_hz=30.0, dt=dt)),
+        "rms_g": float(rms_g(acc, valid)),
+        "psd_area_g": area_fps2 / G,
+        "absorbed_power_w": float(absorbed_power_w(acc, dt, valid)),
+        "absorbed_power_psd_w": power_psd,
+    }

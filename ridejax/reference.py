@@ -697,7 +697,8 @@ def compare_paths(
 
 def _main() -> None:  # pragma: no cover - a timing harness
     """``python -m ridejax.reference``: cost of the Appendix I run (jeep, BUMPS3, 10 mph)."""
-    from .run import _record_metrics, load_terrain, load_vehicle
+    from .catalog import load_terrain, load_vehicle
+    from .metrics import record_metrics
     from .units import MPH
 
     veh = load_vehicle("m151a1")
@@ -711,7 +712,7 @@ def _main() -> None:  # pragma: no cover - a timing harness
                 break
             print(f"{it}: {last_stats()}")
         else:
-            print({k: round(v, 4) for k, v in _record_metrics(traj).items()})
+            print({k: round(v, 4) for k, v in record_metrics(traj).items()})
 
 
 if __name__ == "__main__":  # pragma: no cover

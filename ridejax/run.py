@@ -43,7 +43,7 @@ from .terrain import Terrain
 from .units import MPH, G
 from .vehicle import Vehicle, physics_only
 
-__all__ = ["RideResult", "ride", "load_vehicle", "record_items", "save_record", "load_record"]
+__all__ = ["RideResult", "ride", "record_items", "save_record", "load_record"]
 
 @kept(once=True)
 def _start(vehicle: Vehicle, road: Road, speed, static, dt: float, smoothing: Smoothing):
@@ -95,30 +95,6 @@ def _run_blocks(vehicle: Vehicle, road: Road, speed: float, n: int, dt: float,
                       speed=np.float64(speed), static_residual=np.float64(static[1]),
                       dt=float(dt))
     return traj, {k: float(x) for k, x in met.items()}
-
-
-def load_vehicle(name_or_path: str | os.PathLike) -> Vehicle:
-    """A vehicle from a classic file path, or a built-in name (e.g. ``"m151a1"``)."""
-    from . import cards
-
-    p = Path(name_or_path)
-    if p.exists():
-        return cards.read_vehicle(p)
-    names = cards.builtin_vehicles()
-    key = str(name_or_path).lower().removesuffix(".veh")
-    if key in names:
-        return cards.read_vehicle(cards.builtin_vehicle_path(key))
-    raise InputError(
-        f"an existing vehicle file or a built-in vehicle ({', '.join(names)})",
-        file=str(name_or_path),
-    )
-
-
-def load_terrain(name_or_path: str | os.PathLike) -> Terrain:
-    """A terrain from a classic file path, or a catalog name (e.g. ``"BUMPS3"``)."""
-    from .terrain import load_terrain as _load
-
-    return _load(name_or_path)
 
 
 class RideResult(eqx.Module):
@@ -213,49 +189,6 @@ class RideResult(eqx.Module):
             f"{'; reference path' if self.method == 'reference' else ''})",
         ]
         return "\n".join(lines)
-
-
-def _padded_record(traj: Trajectory) -> Trajectory:
-    """``traj`` with its time axis padded to the next power of two (at least 1024
-    samples): the tail repeats the last sample and is marked invalid, which
-    :func:`ridejax.validate.run_status` and the masked metrics ignore.  An eager record of
-    a new length would compile each of their programs again (~50 programs, ~5 s a run);
-    padded, runs of similar length share them."""
-    n = int(np.asarray(traj.ts).shape[0])
-    size = max(1024, 1 << (n - 1).bit_length())
-
-    def pad(x):
-        x = np.asarray(x)
-        return jnp.asarray(np.concatenate([x, np.repeat(x[-1:], size - n, axis=0)]))
-
-    ts = np.asarray(traj.ts)
-    tail = ts[-1] + traj.dt * np.arange(1, size - n + 1)
-    return eqx.tree_at(
-        lambda t: (t.ts, t.q, t.v, t.a, t.road, t.driver_accel, t.valid), traj,
-        (jnp.asarray(np.concatenate([ts, tail])), *(None if x is None else pad(x) for x in (
-            traj.q, traj.v, traj.a, traj.road, traj.driver_accel)),
-         jnp.asarray(np.concatenate([np.asarray(traj.valid), np.zeros(size - n, bool)]))),
-        is_leaf=lambda x: x is None)
-
-
-def _record_metrics(traj: Trajectory) -> dict:
-    """Run check and ride metrics of an eager record (the reference path's), compiled
-    once per padded size: the masked metrics of :mod:`ridejax.metrics` on the padded
-    record, the PSD route in NumPy (:func:`ridejax.metrics.psd_route_np`, the same
-    periodogram) on its valid samples."""
-    padded = _padded_record(traj)
-    _validate.check_run(padded)
-    acc, valid, dt = padded.driver_accel, padded.valid, traj.dt
-    area_fps2, power_psd = metrics.psd_route_np(
-        np.asarray(traj.driver_accel)[np.asarray(traj.valid)], dt)
-    return {
-        "peak_g": float(metrics.peak_g(acc, valid)),
-        "peak_g_30hz": float(metrics.peak_g(acc, valid, lowpass_hz=30.0, dt=dt)),
-        "rms_g": float(metrics.rms_g(acc, valid)),
-        "psd_area_g": area_fps2 / G,
-        "absorbed_power_w": float(metrics.absorbed_power_w(acc, dt, valid)),
-        "absorbed_power_psd_w": power_psd,
-    }
 
 
 def ride(
@@ -354,7 +287,7 @@ def ride(
              "absorbed_power_w": streamed["absorbed_power_w"],
              "absorbed_power_psd_w": power_psd}
     else:
-        m = _record_metrics(traj)
+        m = metrics.record_metrics(traj)
     return RideResult(
         vehicle=vehicle,
         terrain=terrain,

@@ -7,15 +7,13 @@ finishes on level ground.
 
 Also here: the report's tire-bridging filter (:func:`bridge`), generators of the
 discrete obstacles of the Appendix IV catalog (:func:`level`, :func:`semicircle`,
-:func:`trapezoid_bumps`) and lookup of the shipped catalog files by name
-(:func:`catalog_dir`, :func:`catalog`, :func:`load_terrain`).
+:func:`trapezoid_bumps`).  The shipped catalog files, by name, are
+:mod:`ridejax.catalog`'s (:func:`~ridejax.catalog.load_terrain`).
 """
 
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import equinox as eqx
 import jax
@@ -33,9 +31,6 @@ __all__ = [
     "level",
     "semicircle",
     "trapezoid_bumps",
-    "catalog_dir",
-    "catalog",
-    "load_terrain",
 ]
 
 
@@ -394,88 +389,11 @@ def _inches_text(h_ft: float) -> str:
     return f"{inches:g}" if abs(inches - round(inches)) > 1e-9 else str(round(inches))
 
 
-# -- the shipped catalog -----------------------------------------------------------------
+def __getattr__(name: str):
+    # Transitional: ridejax.bench_process still reads ``catalog_dir`` here; the catalog is
+    # ridejax.catalog's.  Goes when bench_process imports it from there.
+    if name == "catalog_dir":
+        from .catalog import catalog_dir
 
-
-def catalog_dir() -> Path:
-    """The folder of the shipped terrain files (``*.ter``).
-
-    In a wheel they are package data at ``ridejax/data/terrains`` (pyproject's
-    force-include of ``terrains/``); in a source checkout or editable install they are
-    the repository's ``terrains/`` folder, two levels above this module.
-    """
-    from importlib.resources import files
-
-    try:
-        packaged = files("ridejax") / "data" / "terrains"
-        if packaged.is_dir():
-            return Path(str(packaged))
-    except (ModuleNotFoundError, OSError):
-        pass
-    return Path(__file__).resolve().parents[1] / "terrains"
-
-
-def _catalog_files() -> dict[str, Path]:
-    """Shipped files by upper-case stem: the catalog folder, then its subfolders.
-
-    Subfolders (``random/``: the generated profiles of stated RMS roughness) are
-    searched one level deep; a name in the top folder wins over one below it.
-    """
-    folder = catalog_dir()
-    if not folder.is_dir():
-        return {}
-    found: dict[str, Path] = {}
-    entries = sorted(folder.iterdir())
-    subfolders = [p for p in entries if p.is_dir() and not p.name.startswith((".", "_"))]
-    for where in [entries] + [sorted(d.iterdir()) for d in subfolders]:
-        for p in where:
-            if p.is_file() and p.suffix.lower() == ".ter":
-                found.setdefault(p.stem.upper(), p)
-    return found
-
-
-def catalog() -> list[dict]:
-    """The shipped terrains, Appendix IV style, sorted by name.
-
-    Each entry: ``name`` (file stem, upper case), ``rms_in`` (detrended RMS roughness,
-    inches, :func:`rms_roughness_in`; for a discrete obstacle this only measures its
-    size), ``length_ft`` (``(points - 1) * spacing``; Appendix IV prints
-    ``points * spacing``), ``spacing_ft``, ``points``, ``description`` (the file's label)
-    and ``path``.
-    """
-    from .cards import read_terrain
-
-    out = []
-    for name, path in _catalog_files().items():
-        t = read_terrain(path)
-        out.append({
-            "name": name,
-            "rms_in": rms_roughness_in(t),
-            "length_ft": float(t.length),
-            "spacing_ft": float(t.spacing),
-            "points": t.n_points,
-            "description": t.label,
-            "path": path,
-        })
-    return out
-
-
-def load_terrain(name_or_path: str | os.PathLike) -> Terrain:
-    """A terrain from a file path or a catalog name (``"round6"``, ``"ROUND6.ter"``).
-
-    An existing file is read as given; otherwise the name (case-insensitive, with or
-    without ``.ter``) is looked up in :func:`catalog_dir`.  Raises
-    :class:`~ridejax.errors.InputError` listing the catalog's names when neither works.
-    """
-    from .cards import read_terrain
-
-    p = Path(name_or_path)
-    if p.is_file():
-        return read_terrain(p)
-    stem = p.name[:-4] if p.name.lower().endswith(".ter") else p.name
-    files = _catalog_files()
-    if p.parent == Path(".") and stem.upper() in files:
-        return read_terrain(files[stem.upper()])
-    known = ", ".join(files) or "none found in " + str(catalog_dir())
-    raise InputError(f"an existing terrain file or a catalog name ({known})",
-                     field="terrain", value=str(name_or_path))
+        return catalog_dir
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

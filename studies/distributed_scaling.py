@@ -40,7 +40,7 @@ if cluster:
 import jax
 jax.config.update("jax_enable_x64", True)
 from ridejax.commands._shared import terrain_files
-from ridejax.run import load_terrain, load_vehicle
+from ridejax.catalog import load_terrain, load_vehicle
 from ridejax.speed_limit import speed_limit_surface
 from ridejax.sweep import parse_speeds
 veh = load_vehicle("m151a1")

@@ -29,10 +29,10 @@ from vehicles import tracked6
 
 from ridejax import objectives
 from ridejax.adjoint import supported
+from ridejax.catalog import load_terrain
 from ridejax.design import DesignSpace
 from ridejax.dynamics import DEFAULT_SMOOTHING, EXACT
 from ridejax.integrate import make_road, simulate
-from ridejax.terrain import load_terrain
 from ridejax.units import MPH
 
 REL = 1e-10

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 import pytest
 
-from ridejax import cards, cli
+from ridejax import cards, catalog, cli
 from ridejax.bcret import DialogueEnded, classic_round, parse_spec, read_spec, run_dialogue
 from ridejax.errors import InputError
 
@@ -26,7 +26,7 @@ TRANSCRIPT = (DATA / "m151a1_transcript.txt").read_text().splitlines()
 """The whole session: OPTIONS answer 0, the data-entry answers, OPTIONS answer -1."""
 ANSWERS = TRANSCRIPT[1:-1]
 """The data-entry answers alone (what :func:`run_dialogue` asks)."""
-REPORT_FILE = cards.builtin_vehicle_path("m151a1")
+REPORT_FILE = catalog.builtin_vehicle_path("m151a1")
 
 # TR 12413 Appendix I, the BCRET session as printed, with the reading notes' OCR
 # corrections (2710,410; 719,1,0; 40; 10,1430; 4200; -480; "JOUNCE", "TANDEMS",

@@ -19,6 +19,7 @@ from vehicles import VEHICLES
 
 from ridejax import bench
 from ridejax._baselines import NumpyOps, numpy_vehicle, profile_np
+from ridejax.catalog import load_terrain
 from ridejax.dynamics import (
     EXACT,
     JaxOps,
@@ -32,7 +33,7 @@ from ridejax.dynamics import (
 )
 from ridejax.equilibrium import static_equilibrium
 from ridejax.integrate import _Profile, make_road
-from ridejax.terrain import load_terrain, profile_at
+from ridejax.terrain import profile_at
 
 
 def _random_states(vehicle, rng, k):

@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 
 from ridejax.cards import (
-    builtin_vehicle_path,
-    builtin_vehicles,
     format_vehicle,
     parse_terrain,
     parse_vehicle,
     read_vehicle,
     write_vehicle,
 )
+from ridejax.catalog import builtin_vehicle_path, builtin_vehicles
 from ridejax.curves import PiecewiseLinear, from_card
 from ridejax.errors import InputError, ModelWarning
 from ridejax.vehicle import CardOptions, Damper, Hitch, Sprocket, Tandem, Vehicle, Wheel

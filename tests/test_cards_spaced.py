@@ -21,13 +21,12 @@ from vehicles import truck_tandem_hitch
 
 from ridejax.cards import (
     SPACED_COLUMNS,
-    builtin_vehicle_path,
-    builtin_vehicles,
     format_vehicle,
     parse_vehicle,
     read_vehicle,
     write_vehicle,
 )
+from ridejax.catalog import builtin_vehicle_path, builtin_vehicles
 from ridejax.design import DesignSpace
 
 # A factor with no short decimal expansion: every scaled number is "computed".

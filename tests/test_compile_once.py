@@ -89,16 +89,16 @@ def test_reference_record_metrics_compile_once_per_padded_size():
     the unpadded record (the jnp metrics on its exact length, computed here) to 1e-12:
     the tail is masked, the PSD route is the same periodogram in NumPy."""
     from ridejax import metrics
+    from ridejax.metrics import record_metrics
     from ridejax.reference import simulate_exact
-    from ridejax.run import _record_metrics
     from ridejax.units import G
 
     road = make_road(VEH, BUMPS)
     # 13.6 s and 11.4 s: 13 637 and 11 365 samples, both padded to 16 384.
     runs = [simulate_exact(VEH, road, v * MPH) for v in (10.0, 12.0)]
     assert len({r.ts.shape[0] for r in runs}) == 2
-    _record_metrics(runs[0])
-    got, n = _compiles(lambda: _record_metrics(runs[1]))
+    record_metrics(runs[0])
+    got, n = _compiles(lambda: record_metrics(runs[1]))
     assert n == 0, f"the second record's checks and metrics compiled {n} program(s)"
     r = runs[1]
     acc, valid = r.driver_accel, r.valid

@@ -109,7 +109,7 @@ def test_cli_check_names_the_weak_spring_in_one_line(tmp_path, capsys):
 
 def test_sensitivities_refuse_a_vehicle_the_model_cannot_run():
     # The pushing damper of _pushing_damper_design, as a vehicle: refused before any run.
-    from ridejax.run import load_terrain
+    from ridejax.catalog import load_terrain
     from ridejax.tune import sensitivities
 
     veh, space, p = _pushing_damper_design()

@@ -152,7 +152,7 @@ def test_wheel_arrays_layout_equals_wheel_by_wheel(smoothing):
     wheels in another order) on vehicles with tandems, a hitch, a sprocket, one-way and
     missing dampers, curves of different knot counts and six road wheels (tracked6)."""
     import vehicles
-    from ridejax.run import load_vehicle
+    from ridejax.catalog import load_vehicle
 
     _layouts_agree({"m151a1": load_vehicle("m151a1"), "tracked6": load_vehicle("tracked6"),
                     "truck_tandem_hitch": vehicles.truck_tandem_hitch()}, smoothing)
@@ -163,6 +163,6 @@ def test_wheel_arrays_layout_equals_wheel_by_wheel(smoothing):
 def test_wheel_arrays_layout_of_the_jeep_spread_to_12_wheels(smoothing):
     """The same on the jeep's wheels spread to 12 (one structure of 12 wheels)."""
     from ridejax.bench_process import spread_wheels
-    from ridejax.run import load_vehicle
+    from ridejax.catalog import load_vehicle
 
     _layouts_agree({"12 wheels": spread_wheels(load_vehicle("m151a1"), 12)}, smoothing)

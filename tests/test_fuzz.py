@@ -59,12 +59,12 @@ from ridejax import validate
 from ridejax.analyze import RunRecord, other_signal, parse_other, signal
 from ridejax.bcret import parse_spec
 from ridejax.cards import (
-    builtin_vehicle_path,
     parse_terrain,
     parse_vehicle,
     read_terrain,
     read_vehicle,
 )
+from ridejax.catalog import builtin_vehicle_path
 from ridejax.cli import main
 from ridejax.commands._shared import check_terrain, check_vehicle
 from ridejax.errors import InputError, ModelWarning
@@ -669,7 +669,7 @@ def test_fuzz_output_paths(tmp_path_factory, command, kind, force):
     work, leaving every input byte for byte, or (a new file, an existing one with
     --force) accepted."""
     import ridejax.analyze as an
-    import ridejax.run as run_mod
+    import ridejax.catalog as catalog_mod
 
     d = tmp_path_factory.mktemp("out")
     veh, ter, rec, spec = d / "v.veh", d / "t.ter", d / "r.npz", d / "s.toml"
@@ -709,9 +709,9 @@ def test_fuzz_output_paths(tmp_path_factory, command, kind, force):
     def no_work(*a, **k):
         raise _Ran
 
-    saved = (run_mod.load_vehicle, run_mod.load_terrain, an.RunRecord.load,
+    saved = (catalog_mod.load_vehicle, catalog_mod.load_terrain, an.RunRecord.load,
              ridejax.bcret.read_spec)
-    run_mod.load_vehicle = run_mod.load_terrain = no_work
+    catalog_mod.load_vehicle = catalog_mod.load_terrain = no_work
     an.RunRecord.load = no_work
     ridejax.bcret.read_spec = no_work
     import contextlib
@@ -725,7 +725,7 @@ def test_fuzz_output_paths(tmp_path_factory, command, kind, force):
             except _Ran:
                 rc = None
     finally:
-        (run_mod.load_vehicle, run_mod.load_terrain, an.RunRecord.load,
+        (catalog_mod.load_vehicle, catalog_mod.load_terrain, an.RunRecord.load,
          ridejax.bcret.read_spec) = saved
         (d / "ro.out").chmod(0o644)
     assert {p: p.read_bytes() for p in before} == before

@@ -54,11 +54,12 @@ import pytest
 from helpers import jeep
 
 from ridejax import metrics, objectives
+from ridejax.catalog import load_terrain
 from ridejax.design import DesignSpace
 from ridejax.dynamics import DEFAULT_SMOOTHING, EXACT, suspension_deflections
 from ridejax.integrate import make_road, simulate, steps_for
 from ridejax.reference_sensitivity import exact_sensitivities
-from ridejax.terrain import Terrain, load_terrain
+from ridejax.terrain import Terrain
 from ridejax.units import INCH, MPH, G
 
 REL = 1e-5

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from ridejax.cards import builtin_vehicle_path
+from ridejax.catalog import builtin_vehicle_path
 from ridejax.cli import main
 from ridejax.errors import MAX_QUOTED, InputError
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import ridejax
-from ridejax import cards, cli
+from ridejax import cards, catalog, cli
 from ridejax.bcret import CurveData, WheelData, assemble
 from ridejax.datacheck import CheckResult, data_check
 from ridejax.dynamics import suspension_deflections
@@ -204,7 +204,7 @@ def _png_ok(path):
 
 
 def test_cli_level_then_check(tmp_path, monkeypatch, capsys):
-    src = cards.builtin_vehicle_path("m151a1")
+    src = catalog.builtin_vehicle_path("m151a1")
     out = tmp_path / "lev.veh"
     assert cli.main(["level", str(src), "--travel", "5,4", "-o", str(out)]) == 0
     assert "LEVELED VEHICLE WRITTEN" in capsys.readouterr().out

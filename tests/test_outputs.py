@@ -21,8 +21,8 @@ from pathlib import Path
 import pytest
 
 import ridejax.analyze
-import ridejax.run
-from ridejax.cards import builtin_vehicle_path
+import ridejax.catalog
+from ridejax.catalog import builtin_vehicle_path
 from ridejax.cli import build_parser, main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -51,8 +51,8 @@ def files(tmp_path, monkeypatch):
     def no_work(*a, **k):
         raise AssertionError("the command did work before refusing its output")
 
-    monkeypatch.setattr(ridejax.run, "load_vehicle", no_work)
-    monkeypatch.setattr(ridejax.run, "load_terrain", no_work)
+    monkeypatch.setattr(ridejax.catalog, "load_vehicle", no_work)
+    monkeypatch.setattr(ridejax.catalog, "load_terrain", no_work)
     monkeypatch.setattr(ridejax.analyze.RunRecord, "load", no_work)
     return tmp_path
 

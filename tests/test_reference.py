@@ -24,6 +24,7 @@ from vehicles import SPEEDS_MPH, VEHICLES, jeep, matrix_terrains
 
 from ridejax import metrics
 from ridejax import reference as R
+from ridejax.catalog import catalog, load_terrain
 from ridejax.dynamics import (
     DEFAULT_SMOOTHING,
     EXACT,
@@ -36,8 +37,7 @@ from ridejax.dynamics import (
 from ridejax.equilibrium import static_equilibrium
 from ridejax.errors import InputError
 from ridejax.integrate import make_road, simulate, steps_for
-from ridejax.run import load_terrain
-from ridejax.terrain import Terrain, catalog
+from ridejax.terrain import Terrain
 from ridejax.units import MPH
 
 # Agreement required by the issue (relative): exact-curve path, smoothed path.
@@ -203,7 +203,8 @@ def test_matrix_runs_are_not_trivial(matrix):
 @pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_every_shipped_terrain_ride_reference_equals_ride():
     """``ridejax ride --reference`` vs ``ridejax ride``: built-in jeep, 10 mph, catalog."""
-    from ridejax.run import load_vehicle, ride
+    from ridejax.catalog import load_vehicle
+    from ridejax.run import ride
 
     veh = load_vehicle("m151a1")
     terrains = {c["name"]: load_terrain(c["name"]) for c in catalog()}

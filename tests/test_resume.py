@@ -21,8 +21,8 @@ import pytest
 from helpers import journal_chunks
 
 import ridejax.journal as jr
+from ridejax.catalog import catalog_dir
 from ridejax.cli import main
-from ridejax.terrain import catalog_dir
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -7,9 +7,10 @@ import pytest
 from helpers import TERRAINS
 
 from ridejax.cards import format_terrain, parse_terrain, read_terrain, write_terrain
+from ridejax.catalog import catalog, load_terrain
 from ridejax.errors import InputError
 from ridejax.roughness import random_name, random_profile
-from ridejax.terrain import catalog, load_terrain, rms_roughness_in
+from ridejax.terrain import rms_roughness_in
 
 # Elevations are rounded to 1e-6 ft; a perturbation of at most 5e-7 ft moves an RMS by
 # at most that much (triangle inequality; the detrending is a projection, which cannot

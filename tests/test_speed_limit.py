@@ -12,12 +12,12 @@ import pytest
 from ridejax import speed_limit as sl
 from ridejax import sweep as sw
 from ridejax.cards import write_terrain
+from ridejax.catalog import load_terrain, load_vehicle
 from ridejax.cli import main
 from ridejax.errors import InputError
 from ridejax.integrate import make_road, steps_for
 from ridejax.roughness import random_profile
-from ridejax.run import load_record, load_vehicle, ride
-from ridejax.terrain import load_terrain
+from ridejax.run import load_record, ride
 from ridejax.units import MPH
 
 VEH = load_vehicle("m151a1")

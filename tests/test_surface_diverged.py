@@ -19,8 +19,8 @@ import pytest
 from ridejax import speed_limit as sl
 from ridejax import sweep as sw
 from ridejax.cards import write_terrain
+from ridejax.catalog import load_vehicle
 from ridejax.cli import main
-from ridejax.run import load_vehicle
 from ridejax.terrain import Terrain
 from ridejax.units import MPH
 

@@ -21,10 +21,10 @@ import pytest
 from helpers import REPO
 
 from ridejax import sweep as sw
+from ridejax.catalog import load_vehicle
 from ridejax.errors import InputError
 from ridejax.integrate import make_road, simulate, steps_for
 from ridejax.roughness import random_profile
-from ridejax.run import load_vehicle
 from ridejax.terrain import profile_at
 from ridejax.units import MPH
 

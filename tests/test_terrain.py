@@ -9,14 +9,12 @@ import numpy as np
 import pytest
 
 from ridejax.cards import format_terrain, parse_terrain, read_terrain, write_terrain
+from ridejax.catalog import catalog, catalog_dir, load_terrain
 from ridejax.errors import InputError
 from ridejax.terrain import (
     Terrain,
     bridge,
-    catalog,
-    catalog_dir,
     level,
-    load_terrain,
     profile_at,
     semicircle,
     trapezoid_bumps,

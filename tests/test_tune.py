@@ -339,7 +339,7 @@ def test_cli_sensitivity_json_matches_a_finite_difference(tmp_path, capsys):
     entry = w1["damper"]["breakpoint 3"]["force"]
     assert entry["unit"] == "lb" and set(w1["spring"]["breakpoint 2"]) == {"deflection",
                                                                              "force"}
-    from ridejax.run import load_vehicle
+    from ridejax.catalog import load_vehicle
 
     veh = load_vehicle("m151a1")
     space = DesignSpace.of(veh, vary=("damper",), wheels=(0,), fix_origin=())

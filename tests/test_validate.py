@@ -32,13 +32,13 @@ from helpers import JEEP_CT, JEEP_J, JEEP_KT, JEEP_WS, JEEP_WU, JEEP_X, TERRAINS
 import ridejax
 from ridejax import _io, cli, validate
 from ridejax.cards import (
-    builtin_vehicle_path,
     parse_terrain,
     parse_vehicle,
     read_terrain,
     read_vehicle,
     write_vehicle,
 )
+from ridejax.catalog import builtin_vehicle_path
 from ridejax.curves import PiecewiseLinear
 from ridejax.errors import InputError, ModelWarning, RidejaxError, SimulationError
 from ridejax.integrate import DEFAULT_DT, Trajectory, make_road, simulate

@@ -16,8 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 from helpers import jeep as _jeep
 
+from ridejax.catalog import load_terrain
 from ridejax.curves import PiecewiseLinear
-from ridejax.terrain import Terrain, load_terrain
+from ridejax.terrain import Terrain
 from ridejax.vehicle import Damper, Hitch, Sprocket, Tandem, Vehicle, Wheel
 
 __all__ = ["jeep", "tracked6", "truck_tandem_hitch", "VEHICLES", "SPEEDS_MPH", "random_terrain",

@@ -26,7 +26,7 @@ def vehicle_file(spec) -> Path | None:
     """The file a vehicle argument reads: the path given, or the built-in's shipped file."""
     if spec is None:
         return None
-    from ..cards import builtin_vehicle_path, builtin_vehicles
+    from ..catalog import builtin_vehicle_path, builtin_vehicles
 
     p = Path(str(spec))
     try:
@@ -42,7 +42,7 @@ def terrain_files(spec) -> list[Path]:
     """The files a terrain argument reads: a file, a catalog name, a folder or a glob."""
     import glob
 
-    from ..terrain import _catalog_files, catalog_dir
+    from ..catalog import catalog_dir, catalog_files
 
     s = str(spec)
     p = Path(s)
@@ -58,7 +58,7 @@ def terrain_files(spec) -> list[Path]:
     except OSError:
         return []
     stem = p.name[:-4] if p.name.lower().endswith(".ter") else p.name
-    f = _catalog_files().get(stem.upper())
+    f = catalog_files().get(stem.upper())
     return [f] if f is not None and p.parent == Path(".") else []
 
 
@@ -87,7 +87,7 @@ def load_vehicle(spec):
     the file is read, so that an error names the file and card whichever check raises it;
     their warnings are left to the run, which checks again (in a few ms) and says them once.
     """
-    from ..run import load_vehicle as _load
+    from ..catalog import load_vehicle as _load
 
     file = vehicle_file(spec)
     vehicle = _load(spec)
@@ -129,7 +129,7 @@ def check_terrain(terrain, file, vehicle=None) -> None:
 
 def load_terrain(spec, vehicle=None):
     """The terrain of a command line, checked (with the vehicle), errors naming its file."""
-    from ..run import load_terrain as _load
+    from ..catalog import load_terrain as _load
 
     files = terrain_files(spec)
     terrain = _load(spec)

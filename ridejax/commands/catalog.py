@@ -14,8 +14,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from ..cards import builtin_vehicles
-    from ..terrain import catalog
+    from ..catalog import builtin_vehicles, catalog
 
     rows = catalog()
     if args.json:

@@ -207,7 +207,7 @@ def resolve_terrains(specs, vehicle=None) -> list:
 def _is_folder(s: str) -> bool:
     from pathlib import Path
 
-    from ..terrain import catalog_dir
+    from ..catalog import catalog_dir
 
     p = Path(s)
     return p.is_dir() or (not p.exists() and (catalog_dir() / s).is_dir())
