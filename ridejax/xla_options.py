@@ -23,6 +23,7 @@ import os
 import tempfile
 import threading
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,6 +64,21 @@ def _backend_started() -> bool:
     return bool(started()) if started is not None else False
 
 
+def _set_flag(present: str, add: Callable[[str], str], caller: str, why: str = "") -> bool:
+    """The steps of both setters: an ``XLA_FLAGS`` that holds ``present`` stands (True);
+    after JAX's backend started, a warning naming ``caller`` (False); else
+    ``XLA_FLAGS = add(XLA_FLAGS)`` (True)."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if present in flags:
+        return True
+    if _backend_started():
+        warnings.warn(f"{caller}() was called after JAX started its backend; call it before "
+                      f"the first computation{why}", stacklevel=3)
+        return False
+    os.environ["XLA_FLAGS"] = add(flags)
+    return True
+
+
 def use_fast_cpu_loops() -> bool:
     """Compile whole time loops into one kernel on CPU (speed only; results unchanged).
 
@@ -75,16 +91,8 @@ def use_fast_cpu_loops() -> bool:
         the backend started); False, with a warning, when JAX's backend had already
         started without it (restart the kernel and call this first).
     """
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_small_while_loop_byte_threshold" in flags:
-        return True
-    if _backend_started():
-        warnings.warn("use_fast_cpu_loops() was called after JAX started its backend; "
-                      "call it before the first computation (XLA reads XLA_FLAGS once)",
-                      stacklevel=2)
-        return False
-    os.environ["XLA_FLAGS"] = _with_option(flags)
-    return True
+    return _set_flag("xla_cpu_small_while_loop_byte_threshold", _with_option,
+                     "use_fast_cpu_loops", " (XLA reads XLA_FLAGS once)")
 
 
 _DEVICES = "--xla_force_host_platform_device_count"
@@ -103,20 +111,16 @@ def use_cpu_devices(n: int | None = None) -> bool:
         True when set now or already set; False, with a warning, when JAX's backend had
         already started.
     """
-    flags = os.environ.get("XLA_FLAGS", "")
-    if _DEVICES in flags:
-        return True
-    if _backend_started():
-        warnings.warn("use_cpu_devices() was called after JAX started its backend; call "
-                      "it before the first computation", stacklevel=2)
-        return False
-    if n is None:
-        try:
-            n = len(os.sched_getaffinity(0))
-        except AttributeError:  # pragma: no cover - not on Linux
-            n = os.cpu_count() or 1
-    os.environ["XLA_FLAGS"] = " ".join(p for p in (flags, f"{_DEVICES}={int(n)}") if p)
-    return True
+    def add(flags: str) -> str:
+        count = n
+        if count is None:
+            try:
+                count = len(os.sched_getaffinity(0))
+            except AttributeError:  # pragma: no cover - not on Linux
+                count = os.cpu_count() or 1
+        return " ".join(p for p in (flags, f"{_DEVICES}={int(count)}") if p)
+
+    return _set_flag(_DEVICES, add, "use_cpu_devices")
 
 
 def _configure_command_line() -> None:
