@@ -48,8 +48,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write_text
 from .bcret import DialogueEnded, _Asker, _Reject
-from .cards import atomic_write_text
 from .errors import InputError
 
 __all__ = [

@@ -13,10 +13,11 @@ import importlib.resources
 import os
 from pathlib import Path
 
-from .cards import read_terrain, read_vehicle
 from .errors import InputError
 from .terrain import Terrain, rms_roughness_in
+from .terrain_cards import read_terrain
 from .vehicle import Vehicle
+from .vehicle_cards import read_vehicle
 
 __all__ = [
     "builtin_vehicles",

@@ -331,8 +331,8 @@ class ParetoFront:
     def write_vehicles(self, folder, *, force: bool = False) -> list[Path]:
         """Write every design as a classic vehicle file in ``folder`` (atomically; an
         existing file is refused, naming it, unless ``force``).  Returns the paths."""
-        from ._io import check_outputs
-        from .cards import atomic_write_text, format_vehicle
+        from ._io import atomic_write_text, check_outputs
+        from .vehicle_writer import format_vehicle
 
         folder = Path(folder)
         paths = [folder / n for n in self.file_names(self.weights)]
@@ -543,7 +543,8 @@ def pareto_front(
         bar.close()
     t_tune = time.perf_counter() - t0
 
-    from .cards import format_vehicle, parse_vehicle
+    from .vehicle_cards import parse_vehicle
+    from .vehicle_writer import format_vehicle
 
     designs = []
     for i in range(K):

@@ -137,7 +137,7 @@ def test_nine_columns_where_ten_would_touch():
     # ("1737.18522"), the spaced one leaves the blank ("1737.1852").  A number whose
     # exact text needs 10 columns keeps them (a file's 0.83333333 is written as
     # .83333333, the 1978 listings' style, which fits in 9).
-    from ridejax.cards import _fmt_f10
+    from ridejax._columns import format_f10 as _fmt_f10
 
     v = 1737.18522 + 2.2e-6
     assert len(_fmt_f10(v)) == 10 and _fmt_f10(v, SPACED_COLUMNS) == "1737.1852"

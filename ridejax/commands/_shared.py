@@ -72,7 +72,7 @@ def guard(args, outputs: dict, inputs=(), *, append=(), stdin: bool = False) -> 
 
 def located(e, file) -> Exception:
     """``e`` (an InputError) with ``file``, and the card where the field has one, filled in."""
-    from ..cards import field_location
+    from ..vehicle_cards import field_location
 
     if file is None or (e.file is not None and e.file != str(file)):
         return e

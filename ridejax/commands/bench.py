@@ -42,7 +42,7 @@ def add_parser(sub):
 
 def run(args) -> int:
     from .. import bench
-    from ..cards import atomic_write_text
+    from .._io import atomic_write_text
 
     guard(args, {"--out": args.out})
     name = "tiny" if args.tiny else "quick" if args.quick else "full"

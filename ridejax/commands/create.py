@@ -115,7 +115,7 @@ class _Session:
             print(message)
 
     def vehicle(self, path: Path):
-        from ..cards import parse_vehicle, read_vehicle
+        from ..vehicle_cards import parse_vehicle, read_vehicle
 
         if path in self.texts:
             return parse_vehicle(self.texts[path], file=str(path))
@@ -234,7 +234,7 @@ def _validator(full_precision: bool):
 
 def _card_text(vehicle, full_precision: bool) -> str:
     from ..bcret import classic_round
-    from ..cards import format_vehicle
+    from ..vehicle_writer import format_vehicle
 
     if full_precision:
         # Every digit of a 10-column field runs into the next (3.666666673.33333333):
@@ -262,9 +262,9 @@ def ask_travel(a, n: int) -> list[float]:
 
 
 def _zero_pitch(a, session: _Session, out: Path, leveled: Path) -> None:
-    from ..cards import format_vehicle
     from ..leveling import level_vehicle, static_state
     from ..units import INCH
+    from ..vehicle_writer import format_vehicle
     from ._shared import check_vehicle
 
     vehicle = session.vehicle(out)
@@ -308,8 +308,8 @@ def run(args) -> int:
         refuse_overwrite,
     )
     from ..bcret import read_spec
-    from ..cards import parse_vehicle
     from ..errors import InputError
+    from ..vehicle_cards import parse_vehicle
     from ._shared import check_vehicle
 
     out = Path(args.out)

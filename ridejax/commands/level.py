@@ -42,9 +42,9 @@ def _parse_travel(text: str, n: int):
 
 def run(args) -> int:
     from ..bcret import AnswerRefused, DialogueEnded, _Asker
-    from ..cards import write_vehicle
     from ..leveling import level_vehicle, static_state
     from ..units import INCH
+    from ..vehicle_writer import write_vehicle
     from ._shared import load_vehicle
     from .create import _input_echoing, _interactive, ask_travel
 

@@ -361,7 +361,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from ..cards import atomic_write_text
+    from .._io import atomic_write_text
     from ..errors import InputError
     from ..speed_limit import bad_runs, obstacle_surface, speed_limit_surface
     from ..sweep import SweepInterrupted

@@ -87,10 +87,11 @@ def _speeds(text: str) -> list[float]:
 
 
 def run(args) -> int:
-    from ..cards import read_vehicle, write_vehicle
     from ..design import DesignSpace
     from ..errors import InputError
     from ..tune import tune
+    from ..vehicle_cards import read_vehicle
+    from ..vehicle_writer import write_vehicle
     from ._shared import load_terrain, load_vehicle, number, run_steps
 
     start_distributed(args, outputs=("out",))  # before anything computes
@@ -213,11 +214,12 @@ def _run_limit_speed(args, o) -> int:
     """``ridejax tune --maximize limit-speed``: tune, write, re-solve the file's limits."""
     import numpy as np
 
-    from ..cards import read_vehicle, write_vehicle
     from ..design import DesignSpace
     from ..errors import InputError
     from ..speed_limit import obstacle_surface, speed_limit_surface
     from ..speed_tune import _speed_table, tune_for_speed
+    from ..vehicle_cards import read_vehicle
+    from ..vehicle_writer import write_vehicle
     from ._shared import load_terrain, load_vehicle, run_steps
 
     vehicle = load_vehicle(args.vehicle)
