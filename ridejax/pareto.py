@@ -75,12 +75,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import objectives
+from .bounds import Bounds, start_design
 from .design import DesignSpace, check_vehicle
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
 from .integrate import DEFAULT_DT, simulate
+from .runset import run_temperatures, stack_roads
 from .terrain import Terrain
-from .tune import Bounds, _Progress, _run_temperatures, _start_design
+from .tune_result import Progress
 from .vehicle import Vehicle
 
 __all__ = ["ParetoFront", "pareto_front", "non_dominated", "DEFAULT_DESIGNS"]
@@ -123,7 +125,7 @@ def non_dominated(points) -> np.ndarray:
 class _Runs:
     """The ride runs and the obstacle runs in one batch (each keeps its own length;
     ``ride`` marks the ride rows).  Quacks like :class:`ridejax.tune.RunSet` for
-    :func:`ridejax.tune._run_temperatures`."""
+    :func:`ridejax.runset.run_temperatures`."""
 
     roads: object
     speeds: np.ndarray
@@ -138,7 +140,6 @@ class _Runs:
 
 def _runs(vehicle, terrains, speeds_mph, obstacles, obstacle_speeds_mph, dt) -> _Runs:
     from .integrate import make_road, steps_for
-    from .tune import _stack_roads
     from .units import MPH
 
     pairs = [(t, float(v)) for t in terrains for v in speeds_mph]
@@ -146,7 +147,7 @@ def _runs(vehicle, terrains, speeds_mph, obstacles, obstacle_speeds_mph, dt) -> 
     roads = {id(t): make_road(vehicle, t) for t, _ in pairs}
     n = max(steps_for(vehicle, roads[id(t)], v * MPH, dt) for t, v in pairs)
     n_ride = len(terrains) * len(speeds_mph)
-    return _Runs(roads=_stack_roads([roads[id(t)] for t, _ in pairs]),
+    return _Runs(roads=stack_roads([roads[id(t)] for t, _ in pairs]),
                  speeds=np.array([v * MPH for _, v in pairs]),
                  ride=np.arange(len(pairs)) < n_ride, n_steps=int(n), dt=float(dt))
 
@@ -485,11 +486,11 @@ def pareto_front(
                  o_speeds, dt)
     n_ride = int(runs.ride.sum())
     space = space if space is not None else DesignSpace.of(vehicle, vary=("damper",))
-    bounds, p0, typ = _start_design(vehicle, space, bounds)
+    bounds, p0, typ = start_design(vehicle, space, bounds)
     # The obstacle rows' temperatures, chosen at the start (the ride rows' are unused:
     # any positive number keeps the unselected branch finite).
     temps = np.where(runs.ride, objectives.DEFAULT_PEAK_TEMPERATURE_G,
-                     _run_temperatures(vehicle, runs, smoothing))
+                     run_temperatures(vehicle, runs, smoothing))
 
     K = w.size
     args = (vehicle, runs.roads, jnp.asarray(runs.speeds), jnp.asarray(temps),
@@ -503,7 +504,7 @@ def pareto_front(
     state = jax.vmap(opt.init)(jnp.zeros((K, p0.size)))
     update = jax.jit(jax.vmap(opt.update))
     h_j, h_r, h_o = [], [], []
-    bar = _Progress(int(steps), progress, "pareto", "step")
+    bar = Progress(int(steps), progress, "pareto", "step")
     try:
         for k in range(int(steps) + 1):
             (f, true_peak), g = _front_value_and_grad(jnp.asarray(P), *args, *static)
@@ -558,7 +559,7 @@ def pareto_front(
     start_r = start_o = math.nan
     if verify:
         n_runs = (K + 1) * runs.size
-        rbar = _Progress(n_runs, progress, "reference path", "run")
+        rbar = Progress(n_runs, progress, "reference path", "run")
         try:
             start_r, start_o = _reference_means(vehicle, terrains, speeds_mph, heights,
                                                 o_speeds, dt, rbar)

@@ -63,9 +63,11 @@ from collections.abc import Callable, Sequence
 import jax.numpy as jnp
 import numpy as np
 
+from .bounds import Bounds, start_design
 from .design import DesignSpace, check_vehicle
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
+from .runset import SPEED_OBJECTIVES
 from .speed_limit import (
     BELOW_LOWEST,
     NOT_REACHED,
@@ -78,14 +80,9 @@ from .speed_limit import (
 )
 from .surface_gradient import DEFAULT_SPEED_STEP, _crossings_of, _implicit_rule
 from .terrain import Terrain
-from .tune import (
-    _SPEED_OBJECTIVES,
-    Bounds,
-    TuneResult,
-    _start_design,
-    _tune_ipopt,
-    _tune_optax,
-)
+from .tune import tune_optax
+from .tune_ipopt import tune_ipopt
+from .tune_result import TuneResult
 from .vehicle import Vehicle
 
 __all__ = ["STATISTICS", "DEFAULT_SOFTMIN_MPH", "DEFAULT_MARGIN_MPH", "SpeedTuneResult",
@@ -407,7 +404,7 @@ def tune_for_speed(
     o_speeds = _check_range(np.arange(2.0, 40.5, 2.0) if obstacle_speeds_mph is None
                             else obstacle_speeds_mph, "obstacle_speeds_mph")
     space = space if space is not None else DesignSpace.of(vehicle, vary=("damper",))
-    bounds, p0, typ = _start_design(vehicle, space, bounds)
+    bounds, p0, typ = start_design(vehicle, space, bounds)
 
     prob = _Problem(vehicle, space, terrains, speeds, heights, o_speeds, smoothing=smoothing,
                     dt=dt, xtol_mph=xtol_mph, speed_step=speed_step, limit_w=limit_w,
@@ -453,7 +450,7 @@ def tune_for_speed(
 
     name = f"limit_speed_{statistic}"
     info = {"name": name, "unit": "mph",
-            "description": f"minus the {_SPEED_OBJECTIVES[name]} over the courses, mph "
+            "description": f"minus the {SPEED_OBJECTIVES[name]} over the courses, mph "
                            f"(the 2.5 g speed over each obstacle at or above its floor)"}
     if statistic == "min":
         info["softmin_mph"] = float(softmin_mph)
@@ -467,8 +464,8 @@ def tune_for_speed(
         if heights:
             cons = (len(heights), c_fn, lambda p: prob(p).d_obstacle, floor + margin_mph,
                     lambda p: feasible(prob(p)))
-        res = _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, steps, name, "mph",
-                          progress, callback, constraints=cons)
+        res = tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, steps, name, "mph",
+                         progress, callback, constraints=cons)
         res.objective_info = info
     else:
         def accept(p_prev, cand):
@@ -499,8 +496,8 @@ def tune_for_speed(
             return p_prev
 
         opt = optimizer if optimizer is not None else optax.adam(learning_rate)
-        res = _tune_optax(vehicle, space, bounds, vg_np, typ, p0, int(steps), opt, name,
-                          "mph", progress, callback, info, accept=accept)
+        res = tune_optax(vehicle, space, bounds, vg_np, typ, p0, int(steps), opt, name,
+                         "mph", progress, callback, info, accept=accept)
     rows = [prob(p) for p in res.history.params]
     last = rows[-1]
     return SpeedTuneResult(

@@ -13,6 +13,7 @@ from helpers import jeep
 from scipy.optimize import minimize
 
 from ridejax import objectives
+from ridejax.bounds import _project_chain
 from ridejax.cards import read_vehicle, write_terrain
 from ridejax.cli import main
 from ridejax.design import DesignSpace, design_mask
@@ -26,7 +27,6 @@ from ridejax.tune import (
     Chain,
     RunSet,
     StaticLimits,
-    _project_chain,
     default_bounds,
     tune,
 )
