@@ -1,6 +1,6 @@
 """Issue 13, the cost item: forward vs value+gradient candidates, timed in one process.
 
-Bench item 3's setup (:func:`ridejax.bench._gradient_setup`: m151a1, 20 breakpoints,
+Bench item 3's setup (:func:`ridejax.bench_runs.gradient_setup`: m151a1, 20 breakpoints,
 ``DEFAULT_SMOOTHING``, ``save="driver"``, absorbed power, vmap over the runs, 2 CPU
 devices, the loop flag), every program compiled once, then interleaved rounds; the
 minimum per program of wall time and of this process's CPU time (``time.process_time``:
@@ -27,7 +27,9 @@ os.environ["XLA_FLAGS"] = (
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ridejax.bench import Sizes, _gradient_setup, _hlo_loop_ops  # noqa: E402
+from ridejax.bench_flops import hlo_loop_ops  # noqa: E402
+from ridejax.bench_runs import gradient_setup  # noqa: E402
+from ridejax.bench_sizes import Sizes  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -45,10 +47,10 @@ def _flat(g):
 
 def main(runs: int, seconds: float, rounds: int, cands: list[str]) -> None:
     sizes = Sizes(1, 1, seconds, 64, 2, runs, 1, None, False, False)
-    params, roads, speeds, fwd, _, _, n_steps, n_runs = _gradient_setup(sizes)
+    params, roads, speeds, fwd, _, _, n_steps, n_runs = gradient_setup(sizes)
     progs = {"fwd": fwd}
     for c in cands:
-        progs[c] = _gradient_setup(sizes, checkpoint=_checkpoint(c))[4]
+        progs[c] = gradient_setup(sizes, checkpoint=_checkpoint(c))[4]
     comp = {}
     for k, f in progs.items():
         # The variant is read when the program is traced (at lower).
@@ -78,7 +80,7 @@ def main(runs: int, seconds: float, rounds: int, cands: list[str]) -> None:
                 f"{k} {best[k]:.3f}" + ("" if k == "fwd" else f" (x{best[k] / best['fwd']:.2f})")
                 for k in comp), flush=True)
     for k, c in comp.items():
-        loops = _hlo_loop_ops(c.as_text(), n_steps)
+        loops = hlo_loop_ops(c.as_text(), n_steps)
         per = sorted((round(sum(v.values()) / (n_runs // NDEV)) for v in loops.values()),
                      reverse=True)
         temp = c.memory_analysis().temp_size_in_bytes / 2**20

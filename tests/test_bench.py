@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from vehicles import VEHICLES
 
-from ridejax import bench
+from ridejax import bench, bench_flops
 from ridejax._baselines import NumpyOps, numpy_vehicle, profile_np
 from ridejax.catalog import load_terrain
 from ridejax.dynamics import (
@@ -129,7 +129,7 @@ def test_hlo_loop_count_of_a_known_loop():
         return jax.lax.scan(lambda c, _: (1.5 * c + 2.0, None), x, None, length=100)[0]
 
     hlo = jax.jit(f).lower(jnp.ones(64)).compile().as_text()
-    (body,) = bench._hlo_loop_ops(hlo, 100).values()
+    (body,) = bench_flops.hlo_loop_ops(hlo, 100).values()
     assert body["multiply"] == 64
     assert body["add"] == 64 + 1
 
@@ -140,7 +140,7 @@ def test_hlo_loop_count_of_a_known_loop():
         return jax.lax.scan(lambda c, _: (c @ phi, None), x, None, length=100)[0]
 
     hlo = jax.jit(g).lower(jnp.ones((16, 3))).compile().as_text()
-    (body,) = bench._hlo_loop_ops(hlo, 100).values()
+    (body,) = bench_flops.hlo_loop_ops(hlo, 100).values()
     assert body["dot"] == 2 * 16 * 3 * 3
 
 
