@@ -143,3 +143,17 @@ def test_the_graph_sees_lazy_imports():
     nothing)."""
     _, lazy = import_graph()
     assert "ridejax.reference" in lazy["ridejax.run"]
+
+
+def test_readme_layout_names_every_module():
+    """The README's Layout section names each module of ``ridejax/`` (top level; the
+    subcommands are ``ridejax/commands/``) and no module that is gone."""
+    import re
+
+    readme = (PACKAGE.parent / "README.md").read_text()
+    layout = readme[readme.index("## Layout"):]
+    layout = layout[: layout.index("\n## ", 1)]
+    named = set(re.findall(r"^ridejax/(\w+)\.py", layout, flags=re.M))
+    have = {p.stem for p in PACKAGE.glob("*.py")} - {"__init__"}
+    assert sorted(have - named) == [], "modules missing from the README's Layout"
+    assert sorted(named - have) == [], "the README's Layout names modules that are gone"
