@@ -38,7 +38,7 @@ from .dynamics import (
     n_dof,
 )
 from .equilibrium import solve_static
-from .terrain import _interpolate
+from .terrain import interpolate
 from .integrate import LEAD_FT, Road, run_length
 from .vehicle import Vehicle
 
@@ -124,7 +124,7 @@ def numpy_vehicle(vehicle: Vehicle):
 
 def profile_np(elevation: np.ndarray, spacing: float, s):
     """:func:`ridejax.terrain.profile_at` in NumPy: height (ft) and slope at ``s`` (ft)."""
-    return _interpolate(np, elevation, spacing, s, np.int64)
+    return interpolate(np, elevation, spacing, s, np.int64)
 
 
 class Baseline:

@@ -231,7 +231,7 @@ def load_npz(path: str | os.PathLike, *, what: str = "NumPy archive (.npz)") -> 
         raise InputError(f"a {what} ({type(e).__name__}: {e})", file=str(p)) from None
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: Path, b: Path) -> bool:
     """True if ``a`` and ``b`` name one file: by inode where both exist, else by real path."""
     try:
         if a.exists() and b.exists():
@@ -276,13 +276,13 @@ def refuse_overwrite(output: str | os.PathLike, *inputs: str | os.PathLike | Non
                 continue
         except OSError:
             continue
-        if _same_file(out, p):
+        if same_file(out, p):
             which = "" if str(out) == str(p) else f" (it is the input {p}, after links)"
             raise InputError(f"an output file that is not one of the command's inputs{which}",
                              file=str(out), field=field)
 
 
-def _stdin_file() -> Path | None:
+def stdin_file() -> Path | None:
     """The regular file standard input reads (``< file``), or None."""
     import stat
     import sys
@@ -319,7 +319,7 @@ def check_outputs(outputs, inputs=(), *, force: bool = False, append=(),
     """
     inputs = [p for p in inputs if p is not None]
     if stdin:
-        fd = _stdin_file()
+        fd = stdin_file()
         if fd is not None:
             inputs.append(fd)
     seen: list[tuple[str, Path]] = []
@@ -330,7 +330,7 @@ def check_outputs(outputs, inputs=(), *, force: bool = False, append=(),
         _check_name(out, field)
         refuse_overwrite(out, *inputs, field=field)
         for other_field, other in seen:
-            if _same_file(out, other):
+            if same_file(out, other):
                 raise InputError(f"a different file from {other_field}'s", file=str(out),
                                  field=field)
         seen.append((field, out))

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import atomic_write_text
-from .bcret import DialogueEnded, _Asker, _Reject
+from .bcret import Asker, DialogueEnded, Reject
 from .errors import InputError
 
 __all__ = [
@@ -741,8 +741,8 @@ def _menu_option(text: str) -> int:
         v = None
     if v is None or v != int(v) or not -1 <= v <= 6:
         said = f"{t!r} is not a number" if v is None else f"{t} is not one of the options"
-        raise _Reject(f"{said}: answer -1 (stop), 0 (new signal), 1 (statistics), 2 (PSD), "
-                      "3 (time plot), 4 (histogram), 5 (absorbed power) or 6 (CSV)")
+        raise Reject(f"{said}: answer -1 (stop), 0 (new signal), 1 (statistics), 2 (PSD), "
+                     "3 (time plot), 4 (histogram), 5 (absorbed power) or 6 (CSV)")
     return int(v)
 
 
@@ -760,7 +760,7 @@ def _slug(label: str) -> str:
     return re.sub(r"[^a-z0-9]+", "_", label.lower()).strip("_")[:60] or "signal"
 
 
-def _ask_signal(a: _Asker, rec: RunRecord) -> Signal | None:
+def _ask_signal(a: Asker, rec: RunRecord) -> Signal | None:
     """Ask for a signal; None = STOP."""
     while True:
         try:
@@ -789,7 +789,7 @@ def _ask_signal(a: _Asker, rec: RunRecord) -> Signal | None:
         return sig
 
 
-def _ask_other(a: _Asker, rec: RunRecord) -> Signal:
+def _ask_other(a: Asker, rec: RunRecord) -> Signal:
     label = a.ask("LABEL ? ", lambda s: s.strip() or _fail("a label please"))
     units = a.ask("UNITS ? ", lambda s: s.strip() or _fail("the units please (e.g. in)"))
     count = a.number(f"NUMBER OF ITEMS (1-{MAX_OTHER_ITEMS}) ? ", "items",
@@ -806,20 +806,20 @@ def _ask_other(a: _Asker, rec: RunRecord) -> Signal:
 
 
 def _fail(reason: str):
-    raise _Reject(reason)
+    raise Reject(reason)
 
 
-def _ask_file(a: _Asker, what: str, default: str, check=None) -> str:
+def _ask_file(a: Asker, what: str, default: str, check=None) -> str:
     def parse(s):
         p = s.strip() or default
         folder = Path(p).parent
         if not folder.is_dir():
-            raise _Reject(f"no folder {folder}")
+            raise Reject(f"no folder {folder}")
         if check is not None:
             try:
                 check(p)
             except InputError as e:
-                raise _Reject(str(e)) from None
+                raise Reject(str(e)) from None
         return p
     return a.ask(f"{what} [{default}] ? ", parse)
 
@@ -846,7 +846,7 @@ def run_menu(rec: RunRecord, report: PrintReport, input_fn: Callable[[str], str]
     """
     from . import plotting
 
-    a = _Asker(input_fn, output_fn, strict=strict)
+    a = Asker(input_fn, output_fn, strict=strict)
     for line in rec.identification():
         output_fn(line)
     output_fn(SIGNAL_HELP)
@@ -937,7 +937,7 @@ def _table_or_plot(s: str) -> int:
         return 1
     if t in ("2", "plot", "p"):
         return 2
-    raise _Reject("answer 1 (table) or 2 (plot)")
+    raise Reject("answer 1 (table) or 2 (plot)")
 
 
 def _bins(s: str) -> int:
@@ -947,7 +947,7 @@ def _bins(s: str) -> int:
     try:
         v = int(t)
     except ValueError:
-        raise _Reject(f"{t!r} is not a whole number of bins") from None
+        raise Reject(f"{t!r} is not a whole number of bins") from None
     if not 1 <= v <= 1000:
-        raise _Reject("1 to 1000 bins")
+        raise Reject("1 to 1000 bins")
     return v

@@ -112,7 +112,7 @@ class AnswerRefused(Exception):
         super().__init__(f"answer {number} {answer!r} to {question!r} refused: {reason}")
 
 
-class _Reject(ValueError):
+class Reject(ValueError):
     """An answer that cannot be used; the message is the one-line reason."""
 
 
@@ -304,15 +304,15 @@ def _numbers(text: str, count: int, what: str) -> list[float]:
     parts = [p for p in _NUM.split(text.strip()) if p]
     if len(parts) != count:
         got = "nothing" if not parts else f"{len(parts)}"
-        raise _Reject(f"expected {count} number{'s' if count > 1 else ''} ({what}), got {got}")
+        raise Reject(f"expected {count} number{'s' if count > 1 else ''} ({what}), got {got}")
     out = []
     for p in parts:
         try:
             v = float(p.replace("D", "E").replace("d", "e"))
         except ValueError:
-            raise _Reject(f"{p!r} is not a number ({what})") from None
+            raise Reject(f"{p!r} is not a number ({what})") from None
         if not math.isfinite(v):
-            raise _Reject(f"{p!r} is not a finite number ({what})")
+            raise Reject(f"{p!r} is not a finite number ({what})")
         out.append(v)
     return out
 
@@ -320,7 +320,7 @@ def _numbers(text: str, count: int, what: str) -> list[float]:
 def _integers(text: str, count: int, what: str) -> list[int]:
     vals = _numbers(text, count, what)
     if any(v != int(v) for v in vals):
-        raise _Reject(f"whole numbers please ({what})")
+        raise Reject(f"whole numbers please ({what})")
     return [int(v) for v in vals]
 
 
@@ -330,10 +330,10 @@ def _yes(text: str) -> bool:
         return True
     if t in ("0", "n", "no", "2"):
         return False
-    raise _Reject("answer 1 (yes) or 0 (no)")
+    raise Reject("answer 1 (yes) or 0 (no)")
 
 
-class _Asker:
+class Asker:
     """Ask until an answer parses and passes its check.
 
     ``strict``: the first refused answer raises :class:`AnswerRefused` (piped answers:
@@ -395,7 +395,7 @@ class _Asker:
                 continue
             try:
                 value = parse(text)
-            except _Reject as r:
+            except Reject as r:
                 self.refuse(prompt, text, str(r))
                 continue
             self.accepted(prompt, text)
@@ -406,7 +406,7 @@ class _Asker:
             vals = (_integers if ints else _numbers)(text, count, what)
             reason = check(vals) if check else None
             if reason:
-                raise _Reject(reason)
+                raise Reject(reason)
             return vals
         return self.ask(prompt, parse, help)
 
@@ -436,8 +436,8 @@ def _extras(text: str) -> int:
     t = text.strip().lower()
     codes = {"0": 0, "n": 0, "no": 0, "1": 1, "y": 1, "yes": 1, "2": 2, "3": 3}
     if t not in codes:
-        raise _Reject("answer 0 (neither), 1 (bumper or sprocket), 2 (fifth-wheel hitch) "
-                      "or 3 (both)")
+        raise Reject("answer 0 (neither), 1 (bumper or sprocket), 2 (fifth-wheel hitch) "
+                     "or 3 (both)")
     return codes[t]
 
 
@@ -449,7 +449,7 @@ def _at_least(lo: float, what: str, strict: bool = False):
     return check
 
 
-def _ask_curve(a: _Asker, kind: str, i: int) -> CurveData | str | None:
+def _ask_curve(a: Asker, kind: str, i: int) -> CurveData | str | None:
     """One suspension curve in engineering units; None = previous, "none" = no damper."""
     spring = kind == "spring"
     if spring:
@@ -523,7 +523,7 @@ class DataRefused(Exception):
 
 def run_dialogue(input_fn: InputFn, output_fn: OutputFn, *, strict: bool = False,
                  validate: Callable[[Vehicle], None] | None = None,
-                 asker: _Asker | None = None) -> Vehicle:
+                 asker: Asker | None = None) -> Vehicle:
     """The BCRET data-entry dialogue (TR 12413 Appendix I), in engineering units.
 
     Args:
@@ -539,7 +539,7 @@ def run_dialogue(input_fn: InputFn, output_fn: OutputFn, *, strict: bool = False
             the question are shown and the dialogue is taken up again at that question
             (earlier answers kept, later ones offered: Enter keeps them); ``strict``:
             :class:`DataRefused`.
-        asker: the :class:`_Asker` to use (a session that goes on after the dialogue
+        asker: the :class:`Asker` to use (a session that goes on after the dialogue
             keeps counting its answers); default: a new one on ``input_fn``.
 
     Returns:
@@ -550,7 +550,7 @@ def run_dialogue(input_fn: InputFn, output_fn: OutputFn, *, strict: bool = False
         AnswerRefused: ``strict`` and an answer failed its check.
         DataRefused: ``strict`` and the finished vehicle failed ``validate``.
     """
-    a = asker if asker is not None else _Asker(input_fn, output_fn, strict=strict)
+    a = asker if asker is not None else Asker(input_fn, output_fn, strict=strict)
     while True:
         start = len(a.asked)
         vehicle = _dialogue(a)
@@ -635,14 +635,14 @@ def question_for(field: str | None, asked: Sequence[tuple[str, str]],
     return first
 
 
-def _dialogue(a: _Asker) -> Vehicle:
+def _dialogue(a: Asker) -> Vehicle:
     """The questions, asked through ``a`` (see :func:`run_dialogue`)."""
     output_fn = a.out
 
     def name_parse(t):
         r = _check_name(t)
         if r:
-            raise _Reject(r)
+            raise Reject(r)
         return t.strip()
 
     name = a.ask("ENTER VEHICLE IDENTIFICATION: ", name_parse,

@@ -245,14 +245,14 @@ def entry() -> None:
     (a notebook, the tests) never changes that process's XLA flags.
     """
     from . import _startup
-    from .xla_options import _configure_command_line
+    from .xla_options import configure_command_line
 
     # From here a Ctrl-C is a KeyboardInterrupt that main's handlers turn into the
     # command's message (while the package imported, ridejax._startup answered it).
     _startup.release()
     _keep_interrupts()
     try:
-        _configure_command_line()  # before any computation: XLA reads its flags once
+        configure_command_line()  # before any computation: XLA reads its flags once
         status = main(command_line=True)
     except KeyboardInterrupt:  # during start-up, before main's handlers
         out, err = interrupted_lines(sys.argv[1:])

@@ -166,7 +166,7 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     """
     import jax
 
-    from .xla_options import _backend_started
+    from .xla_options import backend_started
 
     if jax.distributed.is_initialized():
         return _here()
@@ -181,7 +181,7 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
                          field="--process-id" if process_id is not None else ENV_PROCESS_ID,
                          value=i)
     timeout = _timeout(timeout_s)
-    if _backend_started():
+    if backend_started():
         raise DistributedError("ridejax.distributed.initialize() must run before JAX's "
                                "first computation in the process (JAX already started here "
                                "as a single process); call it first")

@@ -266,7 +266,7 @@ def interval_coverage(population_mph, n: int, *, draws: int = 2000,
 # -- the courses ------------------------------------------------------------------------------
 
 
-def _check_seed(seed, field: str = "seed") -> int:
+def check_seed(seed, field: str = "seed") -> int:
     """A non-negative whole number (an int, or text of one); else InputError."""
     if isinstance(seed, bool):
         raise InputError("a whole number >= 0", field=field, value=seed)
@@ -293,7 +293,7 @@ def _check_realizations(n, field: str = "realizations") -> int:
     return int(n)
 
 
-def _check_levels(rms_in, field: str = "rms_in") -> np.ndarray:
+def check_levels(rms_in, field: str = "rms_in") -> np.ndarray:
     """``(L,)`` RMS levels, in: finite, > 0, distinct to 1e-6 in; else InputError."""
     try:
         r = np.atleast_1d(np.asarray(rms_in, float))
@@ -318,7 +318,7 @@ def course_seed(seed: int, rms_in: float, realization: int) -> int:
     ``SeedSequence(seed, spawn_key=(round(rms_in * 1e6), realization))``'s first 64-bit
     word, shifted right 11 bits (a 53-bit integer); see the module notes.
     """
-    s = _check_seed(seed)
+    s = check_seed(seed)
     ss = np.random.SeedSequence(s, spawn_key=(_level_key(rms_in), int(realization)))
     return int(ss.generate_state(1, np.uint64)[0]) >> (64 - _SEED_BITS)
 
@@ -343,9 +343,9 @@ def random_courses(rms_in, realizations: int, seed: int, *, n_points: int = 401,
     Returns:
         ``L * N`` :class:`~ridejax.terrain.Terrain`.
     """
-    levels = _check_levels(rms_in)
+    levels = check_levels(rms_in)
     n = _check_realizations(realizations)
-    s = _check_seed(seed)
+    s = check_seed(seed)
     seeds = [course_seed(s, x, r) for x in levels for r in range(n)]
     if len(set(seeds)) != len(seeds):  # 53-bit hashes of distinct keys: ~1e-11 for 600
         raise InputError("a seed whose courses all differ (two coincided; try another)",
@@ -490,7 +490,7 @@ class RoughnessLimits:
         """Levels, every course's seed and speed, the method; with ``grid``, the surface's
         :meth:`~ridejax.speed_limit.LimitSurface.to_json` (every grid value).  Units in
         the keys; NaN as None."""
-        num = speed_limit._num
+        num = speed_limit.json_float
         levels = []
         for i, x in enumerate(self.rms_in):
             first = i * self.realizations
@@ -612,9 +612,9 @@ def limit_speed_by_roughness(
         ridejax.sweep.SweepInterrupted: Ctrl-C during the grid (its ``partial`` holds
             the finished chunks).
     """
-    levels = _check_levels(rms_in)
+    levels = check_levels(rms_in)
     n = _check_realizations(realizations)
-    s = _check_seed(seed)
+    s = check_seed(seed)
     c = _check_confidence(confidence)
     _check_method(method)
     if method == "bootstrap" and (int(resamples) != resamples or resamples < 1):

@@ -252,7 +252,7 @@ def _foh_system(
 
 
 @functools.lru_cache(maxsize=64)
-def _foh_constants(
+def foh_constants(
     factors: tuple[tuple[tuple[float, ...], tuple[float, ...]], ...], dt: float
 ) -> tuple:
     """:func:`_foh_system` as nested tuples of Python floats (trace-time constants)."""
@@ -262,7 +262,7 @@ def _foh_constants(
             tuple(float(v) for v in c), float(d))
 
 
-def _foh_step(system: tuple, x: tuple, u_prev, u_next) -> tuple:
+def foh_step(system: tuple, x: tuple, u_prev, u_next) -> tuple:
     """One step of the FOH filter: ``x[k+1] = Phi x[k] + g_prev u[k] + g_next u[k+1]``.
 
     The state is a tuple of scalars and ``Phi`` is written out as multiply-adds: under
@@ -276,7 +276,7 @@ def _foh_step(system: tuple, x: tuple, u_prev, u_next) -> tuple:
                  for row, gp, gn in zip(phi, g_prev, g_next, strict=True))
 
 
-def _foh_output(system: tuple, x: tuple, u):
+def foh_output(system: tuple, x: tuple, u):
     """The filter's output ``y[k] = C x[k] + D u[k]``."""
     _, _, _, c, d = system
     y = sum((ci * xi for ci, xi in zip(c, x, strict=True)), 0.0 * u)
@@ -292,15 +292,15 @@ def _foh_filter(
     dt: float,
 ) -> Array:
     """Filter u (shape (n,)) through the cascade, exact for piecewise-linear input, from rest."""
-    system = _foh_constants(factors, dt)
+    system = foh_constants(factors, dt)
     dtype = u.dtype
     if not system[0]:
         return system[4] * u
 
     def step(carry, u_next):
         x, u_prev = carry
-        x = _foh_step(system, x, u_prev, u_next)
-        return (x, u_next), _foh_output(system, x, u_next)
+        x = foh_step(system, x, u_prev, u_next)
+        return (x, u_next), foh_output(system, x, u_next)
 
     x0 = tuple(jnp.zeros((), dtype=dtype) for _ in system[0])
     _, ys = jax.lax.scan(step, (x0, u[0]), u[1:])
@@ -376,12 +376,12 @@ def lowpass(
     return _sos_filter(_as_float_signal(signal), order, cutoff_hz, dt)
 
 
-def _sos_sections(order: int, cutoff_hz: float, dt: float) -> tuple:
+def sos_sections(order: int, cutoff_hz: float, dt: float) -> tuple:
     """:func:`_butterworth_sos` as tuples of Python floats (trace-time constants)."""
     return tuple(tuple(float(v) for v in row) for row in _butterworth_sos(order, cutoff_hz, dt))
 
 
-def _sos_step(sections: tuple, state: tuple, u) -> tuple[tuple, Array]:
+def sos_step(sections: tuple, state: tuple, u) -> tuple[tuple, Array]:
     """One sample through cascaded second-order sections (transposed direct form II).
 
     ``state`` holds two scalars per section, zero at rest; returns the new state and
@@ -397,10 +397,10 @@ def _sos_step(sections: tuple, state: tuple, u) -> tuple[tuple, Array]:
 
 @functools.partial(jax.jit, static_argnames=("order", "cutoff_hz", "dt"))
 def _sos_filter(x: Array, order: int, cutoff_hz: float, dt: float) -> Array:
-    sections = _sos_sections(order, cutoff_hz, dt)
+    sections = sos_sections(order, cutoff_hz, dt)
     zero = jnp.zeros((), dtype=x.dtype)
     state0 = tuple((zero, zero) for _ in sections)
-    _, y = jax.lax.scan(lambda st, u: _sos_step(sections, st, u), state0, x)
+    _, y = jax.lax.scan(lambda st, u: sos_step(sections, st, u), state0, x)
     return y
 
 

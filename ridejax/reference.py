@@ -10,7 +10,7 @@ validated against.  What it shares with the JAX path and what it does not:
   length ``T = (length + wheelbase + 4 ft) / V``); the bridged profile table
   (:func:`ridejax.integrate.make_road`); the :class:`~ridejax.integrate.Trajectory`
   result and the metrics code (:mod:`ridejax.metrics`).
-* **Independent**: the curve evaluation (:class:`_CasadiOps` evaluates every
+* **Independent**: the curve evaluation (:class:`CasadiOps` evaluates every
   piecewise-linear curve from its knots by explicit segment selection with
   ``casadi.if_else``; ``ramp`` is ``casadi.fmax(u, 0)``, ``step`` is ``u > 0``: all
   kinks, one-way dampers, tire lift-off and sprocket contact exact, no smoothing); the
@@ -112,7 +112,7 @@ def _number(a):
     return a if isinstance(a, (ca.SX, ca.MX)) else float(np.asarray(a))
 
 
-class _CasadiOps:
+class CasadiOps:
     """CasADi SX backend of :func:`ridejax.dynamics.generalized_forces`: exact curves.
 
     The curve evaluation is written here from the knots, independently of
@@ -235,7 +235,7 @@ def road_kink_times(vehicle: Vehicle, road: Road, speed: float, t_end: float) ->
     return t
 
 
-def _road_at(vehicle: Vehicle, road: Road, speed: float, t: np.ndarray):
+def road_inputs_at(vehicle: Vehicle, road: Road, speed: float, t: np.ndarray):
     """Heights ``(n, N)`` and rates ``(n, N)`` under the wheels, sprocket height and rate."""
     back, sp_back = _offsets(vehicle)
     zw, hw = _profile(road.wheels)
@@ -260,7 +260,7 @@ class _Model:
     nw: int
 
 
-def _masses(veh: Vehicle) -> list:
+def casadi_masses(veh: Vehicle) -> list:
     """The generalized masses, one per degree of freedom (slug, slug-ft^2; one side)."""
     m = [veh.sprung_weight / (2.0 * G), veh.pitch_inertia / 2.0]
     m += [w.weight / G for w in veh.wheels]
@@ -276,10 +276,10 @@ def _build_model(veh: Vehicle, ref: StaticReference) -> _Model:
     h = ca.SX.sym("h", nw)
     hd = ca.SX.sym("hd", nw)
     hs = ca.SX.sym("hs")
-    ops = _CasadiOps()
+    ops = CasadiOps()
     road = RoadInput(h, hd, hs)
     f = generalized_forces(q, v, road, veh, ref, ops)
-    inv_m = ca.DM(1.0 / np.asarray(_masses(veh), dtype=float))
+    inv_m = ca.DM(1.0 / np.asarray(casadi_masses(veh), dtype=float))
     acc = f * inv_m
     accel = ca.Function("accel", [q, v, h, hd, hs], [acc])
 
@@ -344,7 +344,7 @@ def _static_casadi(veh: Vehicle) -> tuple[np.ndarray, float]:
     q = ca.SX.sym("q", nd)
     road = RoadInput(ca.SX.zeros(nw), ca.SX.zeros(nw), ca.SX(0.0))
     f = generalized_forces(q, ca.SX.zeros(nd), road, bare, StaticReference(0.0, 0.0, 0.0),
-                           _CasadiOps())
+                           CasadiOps())
     fj = ca.Function("static", [q], [f, ca.jacobian(f, q)])
 
     load = bare.sprung_weight / (2.0 * nw)
@@ -400,7 +400,7 @@ def _initial_state(veh: Vehicle, road: Road):
     return q0, ref, float(residual)
 
 
-def _cut_grid(ts: np.ndarray, kinks: np.ndarray, t_end: float):
+def cut_grid(ts: np.ndarray, kinks: np.ndarray, t_end: float):
     """The integrator's output grid: the samples and the road kinks, merged.
 
     Args:
@@ -490,8 +490,8 @@ def simulate_exact(
     nd = model.nd
 
     kinks = road_kink_times(veh, road, speed, t_end)
-    grid, is_sample, seg, seg_mid = _cut_grid(ts, kinks, t_end)
-    hm, bm, hsm, bsm = _road_at(veh, road, speed, seg_mid)
+    grid, is_sample, seg, seg_mid = cut_grid(ts, kinks, t_end)
+    hm, bm, hsm, bsm = road_inputs_at(veh, road, speed, seg_mid)
     coef = np.concatenate(
         [hm - bm * seg_mid[:, None], bm, (hsm - bsm * seg_mid)[:, None], bsm[:, None]], axis=1
     )
@@ -518,7 +518,7 @@ def simulate_exact(
     q, v = xs[:, :nd], xs[:, nd:]
 
     # Accelerations from the exact right-hand side at the samples.
-    h, hd, hs, _ = _road_at(veh, road, speed, ts)
+    h, hd, hs, _ = road_inputs_at(veh, road, speed, ts)
     acc = np.asarray(model.accel.map(n)(q.T, v.T, h.T, hd.T, hs[None, :])).T
 
     th, thd, thdd = q[:, 1], v[:, 1], acc[:, 1]

@@ -51,7 +51,7 @@ from .dynamics import RoadInput, StaticReference, generalized_forces, n_dof
 from .equilibrium import solve_static
 from .errors import InputError
 from .integrate import DEFAULT_DT, Road, make_road, run_length
-from .reference import _CasadiOps, _cut_grid, _masses, _road_at, road_kink_times
+from .reference import CasadiOps, casadi_masses, cut_grid, road_inputs_at, road_kink_times
 from .terrain import Terrain
 from .vehicle import Vehicle
 
@@ -144,7 +144,7 @@ def exact_sensitivities(
     # Symbols: scaled design variables (p = p0 + scale * ps), states, road input.
     ps = ca.SX.sym("ps", n_p)
     veh_s = _symbolic_vehicle(vehicle, space, ca.DM(p0) + ca.DM(scale) * ps)
-    ops = _CasadiOps()
+    ops = CasadiOps()
     zero = ca.SX(0.0)
 
     # Static equilibrium: value from the JAX exact solve, derivative by the IFT here.
@@ -168,7 +168,7 @@ def exact_sensitivities(
     road_in = RoadInput(hgt, rate, zero)
     f = generalized_forces(x[:nd], x[nd:], road_in, veh_s, StaticReference(zero, zero, zero),
                            ops)
-    acc = ca.vertcat(*[f[i] / m for i, m in enumerate(_masses(veh_s))])
+    acc = ca.vertcat(*[f[i] / m for i, m in enumerate(casadi_masses(veh_s))])
     th, thd, thdd = x[1], x[nd + 1], acc[1]
     drv = (acc[0] + veh_s.driver_x * (ca.cos(th) * thdd - ca.sin(th) * thd**2)
            - veh_s.driver_y * (ca.sin(th) * thdd + ca.cos(th) * thd**2))
@@ -189,10 +189,10 @@ def exact_sensitivities(
 
     def road_at(tt):
         # The reference path's road input (no sprocket here): heights and rates.
-        return _road_at(vehicle, road, speed, np.asarray(tt))[:2]
+        return road_inputs_at(vehicle, road, speed, np.asarray(tt))[:2]
 
     kinks = road_kink_times(vehicle, road, speed, t_end)
-    grid, is_sample, seg, seg_mid = _cut_grid(ts, kinks, t_end)
+    grid, is_sample, seg, seg_mid = cut_grid(ts, kinks, t_end)
     hm, bm = road_at(seg_mid)
     coef = np.concatenate([hm - bm * seg_mid[:, None], bm], axis=1)
     u_grid = coef[seg].T

@@ -57,7 +57,7 @@ from .sweep import (
     DEFAULT_MEMORY_MB,
     Plan,
     SweepResult,
-    _check_speeds,
+    check_speeds,
     grid_on_plan,
 )
 from .terrain import Terrain, semicircle
@@ -577,18 +577,18 @@ class LimitSurface:
                 "label": g.labels[i],
                 "rms_in": float(g.rms_in[i]),
                 "limit_status": c.status[i],
-                "limit_speed_mph": _num(c.speed_mph[i]),
-                "interpolated_speed_mph": _num(c.interpolated_mph[i]),
-                "bracket_mph": [_num(x) for x in c.bracket_mph[i]],
+                "limit_speed_mph": json_float(c.speed_mph[i]),
+                "interpolated_speed_mph": json_float(c.interpolated_mph[i]),
+                "bracket_mph": [json_float(x) for x in c.bracket_mph[i]],
                 "diverged_speeds_mph": list(c.bad_mph[i]),
-                "refine_diverged_speed_mph": _num(c.refine_failed_mph[i]),
+                "refine_diverged_speed_mph": json_float(c.refine_failed_mph[i]),
             }
             if self.heights_in is not None:
                 row["height_in"] = float(self.heights_in[i])
                 e = float(env[i])
                 row["envelope_speed_mph"] = e if math.isfinite(e) else None
             for k, v in g.values.items():
-                row[k] = [_num(x) for x in v[i]]
+                row[k] = [json_float(x) for x in v[i]]
             rows.append(row)
         return {
             "vehicle": self.vehicle_name,
@@ -615,7 +615,7 @@ class LimitSurface:
         }
 
 
-def _num(x):
+def json_float(x):
     x = float(x)
     return x if math.isfinite(x) else None
 
@@ -667,7 +667,7 @@ def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metr
                   xtol_mph: float, dt, smoothing: Smoothing, chunk_size, memory_mb: float,
                   progress, devices, validate: bool, journal=None) -> LimitSurface:
     """Validate, plan one kernel for every run, and build the :class:`LimitSurface`."""
-    speeds_mph = _check_speeds(speeds_mph)
+    speeds_mph = check_speeds(speeds_mph)
     dt = _checked(vehicle, terrains, dt, validate)
     plan = Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
                 smoothing=smoothing, chunk_size=chunk_size, memory_mb=memory_mb,

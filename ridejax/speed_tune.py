@@ -78,7 +78,7 @@ from .speed_limit import (
     obstacle_terrain,
     speed_limit_surface,
 )
-from .surface_gradient import DEFAULT_SPEED_STEP, _crossings_of, _implicit_rule
+from .surface_gradient import DEFAULT_SPEED_STEP, crossings_of, implicit_rule
 from .terrain import Terrain
 from .tune import tune_optax
 from .tune_ipopt import tune_ipopt
@@ -149,12 +149,12 @@ class _Problem:
         surf = speed_limit_surface(veh, self.courses, self.speeds, limit_w=self.limit_w, **kw)
         if self.dt is None:  # chosen once (validated), then held: one kernel throughout
             self.dt = float(surf.grid.dt)
-        c_status, c_speed, c_rows, c_cross = _crossings_of(surf, veh, self.courses, False)
+        c_status, c_speed, c_rows, c_cross = crossings_of(surf, veh, self.courses, False)
         rows, o_status, o_rows = list(c_cross), [], []
         if self.heights:
             obs = obstacle_surface(veh, self.heights, self.obstacle_speeds,
                                    limit_g=self.limit_g, **kw)
-            o_status, o_speed, o_rows, o_cross = _crossings_of(obs, veh, self.obstacles, True)
+            o_status, o_speed, o_rows, o_cross = crossings_of(obs, veh, self.obstacles, True)
             rows += o_cross
         n = self.space.size
         course = np.full(len(self.courses), np.nan)
@@ -167,9 +167,9 @@ class _Problem:
             elif st == BELOW_LOWEST:
                 obstacle[j] = self.obstacle_speeds[0]  # an upper bound
         if rows:
-            f, g, slope = _implicit_rule(veh, self.space, rows, dt=self.dt,
-                                         smoothing=self.smoothing, speed_step=self.speed_step,
-                                         stable_steps=True)
+            f, g, slope = implicit_rule(veh, self.space, rows, dt=self.dt,
+                                        smoothing=self.smoothing, speed_step=self.speed_step,
+                                        stable_steps=True)
             v = np.array([r.speed_mph for r in rows])
             limit = np.array([self.limit_g if r.peak else self.limit_w for r in rows])
             v = v - (f - limit) / slope  # one Newton step on F (see the module notes)
@@ -252,9 +252,9 @@ class SpeedTuneResult:
 
     def table(self) -> str:
         """BEFORE / AFTER limit speeds, mph."""
-        return _speed_table(self.courses, self.course_mph_before, self.course_mph_after,
-                            self.heights_in, self.obstacle_mph_before,
-                            self.obstacle_mph_after, self.obstacle_floor_mph)
+        return speed_table(self.courses, self.course_mph_before, self.course_mph_after,
+                           self.heights_in, self.obstacle_mph_before,
+                           self.obstacle_mph_after, self.obstacle_floor_mph)
 
     def to_json(self) -> dict:
         def nums(a):
@@ -282,7 +282,7 @@ class SpeedTuneResult:
         }
 
 
-def _speed_table(courses, before, after, heights, o_before, o_after, floor) -> str:
+def speed_table(courses, before, after, heights, o_before, o_after, floor) -> str:
     def f(x):
         return f"{x:10.2f}" if math.isfinite(float(x)) else f"{'-':>10}"
 

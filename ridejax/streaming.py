@@ -46,11 +46,11 @@ from .integrate import (
 from .metrics import (
     ABSORBED_POWER_DEN,
     ABSORBED_POWER_NUM,
-    _foh_constants,
-    _foh_output,
-    _foh_step,
-    _sos_sections,
-    _sos_step,
+    foh_constants,
+    foh_output,
+    foh_step,
+    sos_sections,
+    sos_step,
 )
 from .terrain import Terrain
 from .units import G
@@ -96,8 +96,8 @@ class RideAccumulator(NamedTuple):
 
     @classmethod
     def of(cls, run, dt: float, lowpass_hz: float = 30.0) -> RideAccumulator:
-        power = _foh_constants(((ABSORBED_POWER_NUM, ABSORBED_POWER_DEN),), dt)
-        sections = _sos_sections(_LOWPASS_ORDER, float(lowpass_hz), dt)
+        power = foh_constants(((ABSORBED_POWER_NUM, ABSORBED_POWER_DEN),), dt)
+        sections = sos_sections(_LOWPASS_ORDER, float(lowpass_hz), dt)
         return cls(power, sections, float(dt), run.length_of_run + VALID_TOL_S,
                    run.length_of_run)
 
@@ -122,10 +122,10 @@ class RideAccumulator(NamedTuple):
         # Masked as the offline metrics mask their input (padding only after the run).
         u = jnp.where(valid, driver, 0.0)
         first = k == 0
-        x = _foh_step(self.power, acc.power_state, acc.u_prev, u)
+        x = foh_step(self.power, acc.power_state, acc.u_prev, u)
         x = tuple(jnp.where(first, 0.0, xi) for xi in x)  # the filter starts from rest
-        y = _foh_output(self.power, x, u)
-        lp_state, y_lp = _sos_step(self.sections, acc.lowpass_state, u)
+        y = foh_output(self.power, x, u)
+        lp_state, y_lp = sos_step(self.sections, acc.lowpass_state, u)
         code = jnp.where(valid, _sample_code(jnp.stack(q), jnp.stack(v), jnp.stack(a),
                                              r.height, driver), OK)
         new_bad = (acc.first_bad < 0) & (code != OK)

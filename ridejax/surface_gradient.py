@@ -208,8 +208,8 @@ class _Crossing:
     name: str
 
 
-def _crossings_of(surf: LimitSurface, vehicle: Vehicle, terrains: Sequence[Terrain],
-                  peak: bool) -> tuple[list, np.ndarray, list[int], list[_Crossing]]:
+def crossings_of(surf: LimitSurface, vehicle: Vehicle, terrains: Sequence[Terrain],
+                 peak: bool) -> tuple[list, np.ndarray, list[int], list[_Crossing]]:
     """``(status, speed_mph (R,), rows reached, their crossings)`` of a surface."""
     cr = surf.crossings
     status = list(cr.status)
@@ -220,9 +220,9 @@ def _crossings_of(surf: LimitSurface, vehicle: Vehicle, terrains: Sequence[Terra
     return status, speed, rows, out
 
 
-def _implicit_rule(vehicle: Vehicle, space: DesignSpace, rows: Sequence[_Crossing], *,
-                   dt: float, smoothing: Smoothing, speed_step: float,
-                   stable_steps: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def implicit_rule(vehicle: Vehicle, space: DesignSpace, rows: Sequence[_Crossing], *,
+                  dt: float, smoothing: Smoothing, speed_step: float,
+                  stable_steps: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(F (k,), dF/dp (k, n), dF/dv (k,) per mph)`` at every row's solved speed.
 
     Every row in one batch whatever its figure: one vmapped reverse pass
@@ -258,15 +258,15 @@ def _crossing_gradients(surf: LimitSurface, vehicle: Vehicle, terrains: Sequence
                         speed_step: float, stable_steps: bool):
     """``(status, speed_mph, dv_dp, dF_dp, dF_dv)`` of a surface's crossings (NaN rows
     where there is none)."""
-    status, speed, rows, crossings = _crossings_of(surf, vehicle, terrains, peak)
+    status, speed, rows, crossings = crossings_of(surf, vehicle, terrains, peak)
     n = space.size
     dv_dp = np.full((len(terrains), n), np.nan)
     df_dp = np.full((len(terrains), n), np.nan)
     df_dv = np.full(len(terrains), np.nan)
     if rows:
-        _, g, slope = _implicit_rule(vehicle, space, crossings, dt=float(surf.grid.dt),
-                                     smoothing=smoothing, speed_step=speed_step,
-                                     stable_steps=stable_steps)
+        _, g, slope = implicit_rule(vehicle, space, crossings, dt=float(surf.grid.dt),
+                                    smoothing=smoothing, speed_step=speed_step,
+                                    stable_steps=stable_steps)
         df_dp[rows], df_dv[rows] = g, slope
         dv_dp[rows] = -g / slope[:, None]
     return status, speed, dv_dp, df_dp, df_dv

@@ -715,7 +715,7 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
     differs), its finished chunks are taken from it and the others recorded in it.
     """
     t0 = time.perf_counter()
-    speeds_mph = _check_speeds(speeds_mph)
+    speeds_mph = check_speeds(speeds_mph)
     n_t, n_s = len(plan.roads), speeds_mph.size
     total = n_t * n_s
     flat: dict[str, np.ndarray] = {}
@@ -773,7 +773,7 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
     return result
 
 
-def _check_speeds(speeds_mph) -> np.ndarray:
+def check_speeds(speeds_mph) -> np.ndarray:
     v = np.atleast_1d(np.asarray(speeds_mph, float))
     if v.ndim != 1 or v.size == 0:
         raise InputError("a list of speeds (mph)", field="speeds")
@@ -838,7 +838,7 @@ def sweep(
         (1, 2)
     """
     terrains = list(terrains)
-    speeds_mph = _check_speeds(speeds_mph)
+    speeds_mph = check_speeds(speeds_mph)
     plan = Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
                 smoothing=smoothing, metric_fn=metric_fn, n_steps=n_steps,
                 chunk_size=chunk_size, memory_mb=memory_mb,

@@ -104,10 +104,10 @@ def profile_at(terrain: Terrain, s: ArrayLike) -> tuple[Array, Array]:
     Linear interpolation between points; level (slope 0) before the first and after
     the last point.  Pure and jittable; ``s`` may have any shape.
     """
-    return _interpolate(jnp, terrain.elevation, terrain.spacing, s, jnp.int32)
+    return interpolate(jnp, terrain.elevation, terrain.spacing, s, jnp.int32)
 
 
-def _interpolate(xp, z, h, s, index_dtype):
+def interpolate(xp, z, h, s, index_dtype):
     """:func:`profile_at`'s arithmetic over an array namespace ``xp`` (jnp or numpy).
 
     Shared with the NumPy baselines (:mod:`ridejax._baselines`), which must give the

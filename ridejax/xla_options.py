@@ -55,7 +55,7 @@ def _with_option(flags: str) -> str:
     return " ".join(parts + [FAST_CPU_LOOPS_FLAG])
 
 
-def _backend_started() -> bool:
+def backend_started() -> bool:
     try:
         from jax._src import xla_bridge
     except ImportError:  # pragma: no cover - private module moved: assume not started
@@ -71,7 +71,7 @@ def _set_flag(present: str, add: Callable[[str], str], caller: str, why: str = "
     flags = os.environ.get("XLA_FLAGS", "")
     if present in flags:
         return True
-    if _backend_started():
+    if backend_started():
         warnings.warn(f"{caller}() was called after JAX started its backend; call it before "
                       f"the first computation{why}", stacklevel=3)
         return False
@@ -123,10 +123,10 @@ def use_cpu_devices(n: int | None = None) -> bool:
     return _set_flag(_DEVICES, add, "use_cpu_devices")
 
 
-def _configure_command_line() -> None:
+def configure_command_line() -> None:
     """The ``ridejax`` command's process settings (skipped when JAX already runs here,
     e.g. ``cli.main`` called from a notebook or a test)."""
-    if os.environ.get("RIDEJAX_FAST_CPU_LOOPS", "1") == "0" or _backend_started():
+    if os.environ.get("RIDEJAX_FAST_CPU_LOOPS", "1") == "0" or backend_started():
         return
     use_fast_cpu_loops()
     use_cpu_devices()

@@ -450,9 +450,9 @@ def test_psd_block_has_one_rms_equal_to_numpy(real):
 
 def test_option_9_says_why():
     from ridejax.analyze import MENU, _menu_option
-    from ridejax.bcret import _Reject
+    from ridejax.bcret import Reject
 
-    with pytest.raises(_Reject) as e:
+    with pytest.raises(Reject) as e:
         _menu_option("9")
     assert str(e.value).startswith("9 is not one of the options: answer -1 (stop)")
     assert "6 (CSV)" in str(e.value) and str(e.value) != MENU

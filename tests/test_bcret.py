@@ -567,11 +567,11 @@ def test_menu_session_zero_pitch_and_data_check(tmp_path, monkeypatch, capsys):
 
 def test_menu_refuses_an_unknown_option_and_stops_on_eof(tmp_path, monkeypatch, capsys):
     ask_said: list[str] = []
-    from ridejax.bcret import _Asker
+    from ridejax.bcret import Asker
     from ridejax.commands.create import _option
 
     answers = iter(["7", "-1"])
-    a = _Asker(lambda p: next(answers), ask_said.append)
+    a = Asker(lambda p: next(answers), ask_said.append)
     assert a.ask("OPTION ? ", _option) == -1
     assert ask_said == ["  ** answer -1 (stop), 0 (data entry), 4 (zero pitch), 8 (data "
                         "check of TAPE8) or 9 (data check of TAPE9); please answer again"]

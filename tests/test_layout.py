@@ -51,40 +51,45 @@ def _modules() -> dict[str, Path]:
     return out
 
 
+def _source(name: str, is_pkg: bool, node: ast.ImportFrom) -> str:
+    """The module a ``from ... import`` in module ``name`` reads from."""
+    if not node.level:
+        return node.module or ""
+    base = name.split(".") if is_pkg else name.split(".")[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def _targets(mods, name: str, is_pkg: bool, node) -> list[str]:
+    """The ridejax modules an import statement in module ``name`` makes it need."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names if a.name in mods]
+    src = _source(name, is_pkg, node)
+    if src not in mods:
+        return []
+    return [f"{src}.{a.name}" if f"{src}.{a.name}" in mods else src for a in node.names]
+
+
+def _walk(node, in_function: bool = False):
+    """``(import statement, inside a function body)`` for every import under ``node``."""
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, (ast.Import, ast.ImportFrom)):
+            yield child, in_function
+        yield from _walk(child, in_function or isinstance(
+            child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
+
+
 def import_graph() -> tuple[dict[str, set[str]], dict[str, set[str]]]:
     """``(module_level, lazy)``: each module's ridejax imports at module level, and
     those only inside function bodies."""
     mods = _modules()
     top: dict[str, set[str]] = {}
     lazy: dict[str, set[str]] = {}
-
     for name, path in mods.items():
         is_pkg = path.name == "__init__.py"
-
-        def targets(node) -> list[str]:
-            if isinstance(node, ast.Import):
-                return [a.name for a in node.names if a.name in mods]
-            if node.level:
-                base = name.split(".") if is_pkg else name.split(".")[:-1]
-                base = base[: len(base) - (node.level - 1)]
-                src = ".".join(base + ([node.module] if node.module else []))
-            else:
-                src = node.module or ""
-            if src not in mods:
-                return []
-            return [f"{src}.{a.name}" if f"{src}.{a.name}" in mods else src
-                    for a in node.names]
-
         t, z = set(), set()
-
-        def walk(node, in_function: bool) -> None:
-            for child in ast.iter_child_nodes(node):
-                if isinstance(child, (ast.Import, ast.ImportFrom)):
-                    (z if in_function else t).update(targets(child))
-                walk(child, in_function or isinstance(
-                    child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
-
-        walk(ast.parse(path.read_text(), str(path)), False)
+        for node, in_function in _walk(ast.parse(path.read_text(), str(path))):
+            (z if in_function else t).update(_targets(mods, name, is_pkg, node))
         top[name] = t - {name}
         lazy[name] = z - t - {name, "ridejax"}
     return top, lazy
@@ -157,3 +162,46 @@ def test_readme_layout_names_every_module():
     have = {p.stem for p in PACKAGE.glob("*.py")} - {"__init__"}
     assert sorted(have - named) == [], "modules missing from the README's Layout"
     assert sorted(named - have) == [], "the README's Layout names modules that are gone"
+
+
+PENDING_PRIVATE: dict[tuple[str, str], str] = {
+    ("ridejax.adjoint", "ridejax.curves._Prepared"): "curves.py is another part's",
+    ("ridejax.adjoint", "ridejax.integrate._sample_out"): "integrate.py is another part's",
+    ("ridejax.integrate", "ridejax.curves._prepared"): "curves.py is another part's",
+    ("ridejax.integrate", "ridejax.dynamics._forces"): "dynamics.py is another part's",
+    ("ridejax.integrate", "ridejax.dynamics._point_acceleration"):
+        "dynamics.py is another part's",
+    ("ridejax.integrate", "ridejax.dynamics._trig"): "dynamics.py is another part's",
+    ("ridejax.run", "ridejax.integrate._bucketed"): "integrate.py is another part's",
+    ("ridejax.run", "ridejax.integrate._setup"): "integrate.py is another part's",
+    ("ridejax.streaming", "ridejax.integrate._bucketed"): "integrate.py is another part's",
+    ("ridejax.streaming", "ridejax.integrate._concrete"): "integrate.py is another part's",
+    ("ridejax.streaming", "ridejax.integrate._setup"): "integrate.py is another part's",
+    ("ridejax.streaming", "ridejax.validate._sample_code"): "validate.py is another part's",
+    ("ridejax.sweep", "ridejax.integrate._concrete"): "integrate.py is another part's",
+}
+"""Private names still imported across modules, until the part of issue 20 that may edit
+their owners gives them public names: ``(importer, owner.name): why``."""
+
+
+def test_no_private_name_imported_from_another_module():
+    """``from .x import _name`` across modules only for the pending ones.  A module whose
+    own name starts with ``_`` (``ridejax._io``, ``_columns``, ``_aot``, ...) is an
+    internal interface: importing it, or public names from it, is fine.  Attribute
+    access (``x._name``) is not seen by this check."""
+    mods = _modules()
+    found = set()
+    for name, path in mods.items():
+        is_pkg = path.name == "__init__.py"
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            src = _source(name, is_pkg, node)
+            if src not in mods:
+                continue
+            for a in node.names:
+                if (a.name.startswith("_") and not a.name.startswith("__")
+                        and f"{src}.{a.name}" not in mods):
+                    found.add((name, f"{src}.{a.name}"))
+    assert sorted(found - set(PENDING_PRIVATE)) == []
+    assert sorted(set(PENDING_PRIVATE) - found) == [], "a pending import went: drop it here"

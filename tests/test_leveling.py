@@ -240,12 +240,12 @@ def test_cli_level_piped_wrong_travel_stops(tmp_path, monkeypatch, capsys):
 
 
 def test_travel_reasked_at_a_terminal():
-    from ridejax.bcret import _Asker
+    from ridejax.bcret import Asker
     from ridejax.commands.create import ask_travel
 
     answers = iter(["0", "5", "five", "4"])
     said: list[str] = []
-    a = _Asker(lambda prompt: next(answers), said.append)
+    a = Asker(lambda prompt: next(answers), said.append)
     assert ask_travel(a, 2) == [5.0, 4.0]
     assert sum("must be > 0" in s for s in said) == 1
     assert sum("is not a number" in s for s in said) == 1

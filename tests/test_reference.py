@@ -68,7 +68,7 @@ def test_casadi_curves_equal_exact_jax_curves(name):
     veh = VEHICLES[name]()
     u = ca.SX.sym("u")
     for c, _ in _all_curves(veh):
-        f = ca.Function("c", [u], [R._CasadiOps.curve(c, u, "deflection")])
+        f = ca.Function("c", [u], [R.CasadiOps.curve(c, u, "deflection")])
         xs = np.asarray(c.x)
         span = max(1.0, float(np.ptp(xs)))
         pts = np.concatenate([np.linspace(xs[0] - span, xs[-1] + span, 101), xs,
@@ -88,7 +88,7 @@ def test_casadi_forces_equal_exact_jax_forces(name):
     q, v = ca.SX.sym("q", nd), ca.SX.sym("v", nd)
     h, hd, hs = ca.SX.sym("h", nw), ca.SX.sym("hd", nw), ca.SX.sym("hs")
     f = ca.Function("f", [q, v, h, hd, hs], [generalized_forces(
-        q, v, RoadInput(h, hd, hs), cveh, StaticReference(-0.3, -0.2, 0.0), R._CasadiOps())])
+        q, v, RoadInput(h, hd, hs), cveh, StaticReference(-0.3, -0.2, 0.0), R.CasadiOps())])
     q0 = np.asarray(R._static_casadi(cveh)[0])
     rng = np.random.default_rng(0)
     k = 300

@@ -70,7 +70,7 @@ def run(args) -> int:
     from ..bcret import AnswerRefused, DialogueEnded
     from ..errors import InputError
     from ._shared import number
-    from .create import _input_echoing, _interactive
+    from .create import input_echoing, stdin_is_terminal
 
     number(args.fmax, "--fmax", "a highest frequency (Hz)")
     number(args.bins, "--bins", "a number of histogram bins", low=1, low_ok=True,
@@ -93,10 +93,10 @@ def run(args) -> int:
         report = PrintReport(rec, args.print_file)
         report.write()
         try:
-            run_menu(rec, report, _input_echoing, print, fmax=args.fmax,
+            run_menu(rec, report, input_echoing, print, fmax=args.fmax,
                      check_output=lambda f: guard(args, {"file": f},
                                                   [args.record, args.print_file]),
-                     strict=not _interactive())
+                     strict=not stdin_is_terminal())
         except (AnswerRefused, DialogueEnded) as e:
             return dialogue_stopped("ridejax analyze", e,
                                     f"PRINT file {report.path} holds the session so far")

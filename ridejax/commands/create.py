@@ -57,7 +57,7 @@ def add_parser(sub):
     return p
 
 
-def _input_echoing(prompt: str) -> str:
+def input_echoing(prompt: str) -> str:
     """:func:`input`, echoing the answer when stdin is not a terminal (a readable log)."""
     line = input(prompt)
     if not sys.stdin.isatty():
@@ -65,7 +65,7 @@ def _input_echoing(prompt: str) -> str:
     return line
 
 
-def _interactive() -> bool:
+def stdin_is_terminal() -> bool:
     try:
         return sys.stdin.isatty()
     except (AttributeError, ValueError):
@@ -132,7 +132,7 @@ class _Session:
 
 
 def _option(text: str) -> int:
-    from ..bcret import _Reject
+    from ..bcret import Reject
 
     t = text.strip().lower()
     if t == "stop":
@@ -148,18 +148,18 @@ def _option(text: str) -> int:
             hint = (" (a vehicle name? choose DATA ENTRY, 0, first: an answer file made "
                     "for ridejax create without the menu needs a line 0 before the name "
                     "and a line -1 at the end)")
-        raise _Reject("answer -1 (stop), 0 (data entry), 4 (zero pitch), 8 (data check of "
+        raise Reject("answer -1 (stop), 0 (data entry), 4 (zero pitch), 8 (data check of "
                       "TAPE8) or 9 (data check of TAPE9)" + hint)
     return int(v)
 
 
 def _menu_session(args, out: Path, leveled: Path) -> int:
-    from ..bcret import AnswerRefused, DataRefused, DialogueEnded, _Asker, _Reject
+    from ..bcret import AnswerRefused, Asker, DataRefused, DialogueEnded, Reject
     from ..errors import InputError, SimulationError
 
-    deferred = not _interactive()
+    deferred = not stdin_is_terminal()
     session = _Session(args, deferred=deferred)
-    a = _Asker(_input_echoing, print, strict=deferred)
+    a = Asker(input_echoing, print, strict=deferred)
     tapes = {8: out, 9: leveled}
     print("BCRET (TR 12413).  ANSWER ? FOR HELP.")
     try:
@@ -173,14 +173,14 @@ def _menu_session(args, out: Path, leveled: Path) -> int:
                         session.may_write(out, "TAPE8")
                     elif opt == 4:
                         if not session.has(out):
-                            raise _Reject(f"no vehicle data on TAPE8 ({out}): DATA ENTRY (0) "
-                                          "first, or give an existing file as the first name")
+                            raise Reject(f"no vehicle data on TAPE8 ({out}): DATA ENTRY (0) "
+                                         "first, or give an existing file as the first name")
                         session.may_write(leveled, "TAPE9")
                     elif opt in (8, 9) and not session.has(tapes[opt]):
-                        raise _Reject(f"no vehicle file on TAPE{opt} ({tapes[opt]}) to check"
-                                      + (": ZERO PITCH (4) writes it" if opt == 9 else ""))
+                        raise Reject(f"no vehicle file on TAPE{opt} ({tapes[opt]}) to check"
+                                     + (": ZERO PITCH (4) writes it" if opt == 9 else ""))
                 except InputError as e:
-                    raise _Reject(str(e)) from None
+                    raise Reject(str(e)) from None
                 return opt
 
             try:
@@ -301,11 +301,11 @@ def _data_check(args, session: _Session, path: Path, tape: int) -> None:
 
 def run(args) -> int:
     from .._io import (
-        _same_file,
-        _stdin_file,
         atomic_write_text,
         check_outputs,
         refuse_overwrite,
+        same_file,
+        stdin_file,
     )
     from ..bcret import read_spec
     from ..errors import InputError
@@ -329,12 +329,12 @@ def run(args) -> int:
     # The tapes' names are checked before the first question (distinct, not the answer
     # file, an existing folder); an existing file is refused only when a phase is about
     # to write it, since 4, 8 and 9 may read an existing TAPE8.
-    if _same_file(out, leveled):
+    if same_file(out, leveled):
         raise InputError("a TAPE9 file different from TAPE8", file=str(leveled),
                          field="TAPE9")
     check_outputs({k: p for k, p in (("TAPE8", out), ("TAPE9", leveled)) if not p.exists()},
                   force=True, stdin=True)
-    answers = _stdin_file()
+    answers = stdin_file()
     for field, path in (("TAPE8", out), ("TAPE9", leveled)):
         # An existing tape may be read (4, 8, 9), but never be the answer file itself.
         refuse_overwrite(path, answers, field=field)

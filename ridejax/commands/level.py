@@ -41,12 +41,12 @@ def _parse_travel(text: str, n: int):
 
 
 def run(args) -> int:
-    from ..bcret import AnswerRefused, DialogueEnded, _Asker
+    from ..bcret import AnswerRefused, Asker, DialogueEnded
     from ..leveling import level_vehicle, static_state
     from ..units import INCH
     from ..vehicle_writer import write_vehicle
     from ._shared import load_vehicle
-    from .create import _input_echoing, _interactive, ask_travel
+    from .create import ask_travel, input_echoing, stdin_is_terminal
 
     out = Path(args.out)
     guard(args, {"--out": out}, [vehicle_file(args.vehicle)], stdin=args.travel is None)
@@ -60,7 +60,7 @@ def run(args) -> int:
         travel = _parse_travel(args.travel, n)
     else:
         # Piped answers are not asked again (the next line is the next wheel's).
-        a = _Asker(_input_echoing, print, strict=not _interactive())
+        a = Asker(input_echoing, print, strict=not stdin_is_terminal())
         try:
             travel = ask_travel(a, n)
         except (DialogueEnded, AnswerRefused) as e:

@@ -213,7 +213,7 @@ def _is_folder(s: str) -> bool:
     return p.is_dir() or (not p.exists() and (catalog_dir() / s).is_dir())
 
 
-def _comma_floats(text, option: str, expected: str) -> list[float]:
+def comma_floats(text, option: str, expected: str) -> list[float]:
     """``"a,b,c"`` as floats, else an InputError naming ``option`` (``expected``)."""
     from ..errors import InputError
 
@@ -223,10 +223,10 @@ def _comma_floats(text, option: str, expected: str) -> list[float]:
         raise InputError(expected, field=option, value=text) from None
 
 
-def _heights(text):
+def parse_heights(text):
     from ..errors import InputError
 
-    h = _comma_floats(text, "--obstacle-heights", "heights in inches, comma-separated")
+    h = comma_floats(text, "--obstacle-heights", "heights in inches, comma-separated")
     if not h or any(not (0 < x <= 120) for x in h):
         raise InputError("finite heights > 0 and <= 120 (inches)", field="--obstacle-heights",
                          value=text)
@@ -237,7 +237,7 @@ def _levels(args):
     """The --rms options checked: ``(levels_in, realizations, seed, method, points)``, or
     None without --rms (then none of its options may be given)."""
     from ..errors import InputError
-    from ..limit_uncertainty import _check_levels, _check_seed
+    from ..limit_uncertainty import check_levels, check_seed
     from ._shared import number
 
     if args.rms is None:
@@ -251,11 +251,11 @@ def _levels(args):
         if given:
             raise InputError("either --rms (random courses) or --terrain / --no-terrains, "
                              "not both", field=f"--rms and {flag}", value=args.rms)
-    levels = _check_levels(_comma_floats(args.rms, "--rms", "RMS roughness levels in "
-                                         "inches, comma-separated"), field="--rms")
+    levels = check_levels(comma_floats(args.rms, "--rms", "RMS roughness levels in "
+                                       "inches, comma-separated"), field="--rms")
     n = number(10 if args.realizations is None else args.realizations, "--realizations",
                "courses per level", low=2, low_ok=True, high=MAX_REALIZATIONS, integer=True)
-    seed = _check_seed(1 if args.seed is None else args.seed, field="--seed")
+    seed = check_seed(1 if args.seed is None else args.seed, field="--seed")
     points = number(401 if args.course_points is None else args.course_points,
                     "--course-points", "points per course", low=8, low_ok=True,
                     high=1_000_000, integer=True)
@@ -418,7 +418,7 @@ def run(args) -> int:
     vehicle = load_vehicle(args.vehicle)
     dt = args.dt
     speeds = parse_speeds(args.speeds, "--speeds")
-    heights = _heights(args.obstacle_heights) if args.obstacle_heights else None
+    heights = parse_heights(args.obstacle_heights) if args.obstacle_heights else None
     ospeeds = (parse_speeds(args.obstacle_speeds, "--obstacle-speeds")
                if args.obstacle_speeds else speeds)
     if args.no_terrains and heights is None:

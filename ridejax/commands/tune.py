@@ -161,7 +161,7 @@ def _speed_options(args):
     from ..errors import InputError
     from ._shared import number
     from ._shared import speeds as parse_speeds
-    from .surface import _comma_floats, _heights
+    from .surface import comma_floats, parse_heights
 
     if args.maximize is None:
         for name in _SPEED_FLAGS:
@@ -179,11 +179,11 @@ def _speed_options(args):
     if args.obstacle_heights is None:
         raise InputError("obstacle heights for the 2.5 g constraint, e.g. 6,9,12 (inches)",
                          field="--obstacle-heights", value=None)
-    heights = _heights(args.obstacle_heights)
+    heights = parse_heights(args.obstacle_heights)
     floors = None
     if args.min_obstacle_mph is not None:
-        floors = _comma_floats(args.min_obstacle_mph, "--min-obstacle-mph",
-                               "speeds in mph, comma-separated")
+        floors = comma_floats(args.min_obstacle_mph, "--min-obstacle-mph",
+                              "speeds in mph, comma-separated")
         if len(floors) not in (1, len(heights)) or not all(
                 f > 0 and f < float("inf") for f in floors):
             raise InputError(f"one positive speed (mph) or one per obstacle height "
@@ -217,7 +217,7 @@ def _run_limit_speed(args, o) -> int:
     from ..design import DesignSpace
     from ..errors import InputError
     from ..speed_limit import obstacle_surface, speed_limit_surface
-    from ..speed_tune import _speed_table, tune_for_speed
+    from ..speed_tune import speed_table, tune_for_speed
     from ..vehicle_cards import read_vehicle
     from ..vehicle_writer import write_vehicle
     from ._shared import load_terrain, load_vehicle, run_steps
@@ -271,7 +271,7 @@ def _run_limit_speed(args, o) -> int:
     print(res.tune.message + " (the tune's smoothed model)")
     print()
     print("LIMIT SPEEDS OF THE WRITTEN FILE (exact curves, as ridejax surface):")
-    print(_speed_table(res.courses, c0, c1, res.heights_in, b0, b1, floor))
+    print(speed_table(res.courses, c0, c1, res.heights_in, b0, b1, floor))
     below = [f"{h:g} in" for h, v, f in zip(res.heights_in, b1, floor, strict=True)
              if not v >= f]
     if below:
