@@ -100,7 +100,7 @@ def _peak_line(name: str, pk: dict) -> str:
 
 def run(args) -> int:
     from ..errors import InputError
-    from ..sensitivity import sensitivities
+    from ..tune import sensitivities
     from ._shared import load_terrain, load_vehicle, number, run_steps
 
     if args.distributed and args.limit is None and not args.terrains:
