@@ -63,9 +63,11 @@ from collections.abc import Callable, Sequence
 import jax.numpy as jnp
 import numpy as np
 
+from .bounds import Bounds, start_design
 from .design import DesignSpace, check_vehicle
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
+from .runset import SPEED_OBJECTIVES
 from .speed_limit import (
     BELOW_LOWEST,
     NOT_REACHED,
@@ -76,16 +78,11 @@ from .speed_limit import (
     obstacle_terrain,
     speed_limit_surface,
 )
-from .surface_gradient import DEFAULT_SPEED_STEP, _crossings_of, _implicit_rule
+from .surface_gradient import DEFAULT_SPEED_STEP, crossings_of, implicit_rule
 from .terrain import Terrain
-from .tune import (
-    _SPEED_OBJECTIVES,
-    Bounds,
-    TuneResult,
-    _start_design,
-    _tune_ipopt,
-    _tune_optax,
-)
+from .tune import tune_optax
+from .tune_ipopt import tune_ipopt
+from .tune_result import TuneResult
 from .vehicle import Vehicle
 
 __all__ = ["STATISTICS", "DEFAULT_SOFTMIN_MPH", "DEFAULT_MARGIN_MPH", "SpeedTuneResult",
@@ -152,12 +149,12 @@ class _Problem:
         surf = speed_limit_surface(veh, self.courses, self.speeds, limit_w=self.limit_w, **kw)
         if self.dt is None:  # chosen once (validated), then held: one kernel throughout
             self.dt = float(surf.grid.dt)
-        c_status, c_speed, c_rows, c_cross = _crossings_of(surf, veh, self.courses, False)
+        c_status, c_speed, c_rows, c_cross = crossings_of(surf, veh, self.courses, False)
         rows, o_status, o_rows = list(c_cross), [], []
         if self.heights:
             obs = obstacle_surface(veh, self.heights, self.obstacle_speeds,
                                    limit_g=self.limit_g, **kw)
-            o_status, o_speed, o_rows, o_cross = _crossings_of(obs, veh, self.obstacles, True)
+            o_status, o_speed, o_rows, o_cross = crossings_of(obs, veh, self.obstacles, True)
             rows += o_cross
         n = self.space.size
         course = np.full(len(self.courses), np.nan)
@@ -170,9 +167,9 @@ class _Problem:
             elif st == BELOW_LOWEST:
                 obstacle[j] = self.obstacle_speeds[0]  # an upper bound
         if rows:
-            f, g, slope = _implicit_rule(veh, self.space, rows, dt=self.dt,
-                                         smoothing=self.smoothing, speed_step=self.speed_step,
-                                         stable_steps=True)
+            f, g, slope = implicit_rule(veh, self.space, rows, dt=self.dt,
+                                        smoothing=self.smoothing, speed_step=self.speed_step,
+                                        stable_steps=True)
             v = np.array([r.speed_mph for r in rows])
             limit = np.array([self.limit_g if r.peak else self.limit_w for r in rows])
             v = v - (f - limit) / slope  # one Newton step on F (see the module notes)
@@ -255,9 +252,9 @@ class SpeedTuneResult:
 
     def table(self) -> str:
         """BEFORE / AFTER limit speeds, mph."""
-        return _speed_table(self.courses, self.course_mph_before, self.course_mph_after,
-                            self.heights_in, self.obstacle_mph_before,
-                            self.obstacle_mph_after, self.obstacle_floor_mph)
+        return speed_table(self.courses, self.course_mph_before, self.course_mph_after,
+                           self.heights_in, self.obstacle_mph_before,
+                           self.obstacle_mph_after, self.obstacle_floor_mph)
 
     def to_json(self) -> dict:
         def nums(a):
@@ -285,7 +282,7 @@ class SpeedTuneResult:
         }
 
 
-def _speed_table(courses, before, after, heights, o_before, o_after, floor) -> str:
+def speed_table(courses, before, after, heights, o_before, o_after, floor) -> str:
     def f(x):
         return f"{x:10.2f}" if math.isfinite(float(x)) else f"{'-':>10}"
 
@@ -407,7 +404,7 @@ def tune_for_speed(
     o_speeds = _check_range(np.arange(2.0, 40.5, 2.0) if obstacle_speeds_mph is None
                             else obstacle_speeds_mph, "obstacle_speeds_mph")
     space = space if space is not None else DesignSpace.of(vehicle, vary=("damper",))
-    bounds, p0, typ = _start_design(vehicle, space, bounds)
+    bounds, p0, typ = start_design(vehicle, space, bounds)
 
     prob = _Problem(vehicle, space, terrains, speeds, heights, o_speeds, smoothing=smoothing,
                     dt=dt, xtol_mph=xtol_mph, speed_step=speed_step, limit_w=limit_w,
@@ -453,7 +450,7 @@ def tune_for_speed(
 
     name = f"limit_speed_{statistic}"
     info = {"name": name, "unit": "mph",
-            "description": f"minus the {_SPEED_OBJECTIVES[name]} over the courses, mph "
+            "description": f"minus the {SPEED_OBJECTIVES[name]} over the courses, mph "
                            f"(the 2.5 g speed over each obstacle at or above its floor)"}
     if statistic == "min":
         info["softmin_mph"] = float(softmin_mph)
@@ -467,8 +464,8 @@ def tune_for_speed(
         if heights:
             cons = (len(heights), c_fn, lambda p: prob(p).d_obstacle, floor + margin_mph,
                     lambda p: feasible(prob(p)))
-        res = _tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, steps, name, "mph",
-                          progress, callback, constraints=cons)
+        res = tune_ipopt(vehicle, space, bounds, vg_np, typ, p0, steps, name, "mph",
+                         progress, callback, constraints=cons)
         res.objective_info = info
     else:
         def accept(p_prev, cand):
@@ -499,8 +496,8 @@ def tune_for_speed(
             return p_prev
 
         opt = optimizer if optimizer is not None else optax.adam(learning_rate)
-        res = _tune_optax(vehicle, space, bounds, vg_np, typ, p0, int(steps), opt, name,
-                          "mph", progress, callback, info, accept=accept)
+        res = tune_optax(vehicle, space, bounds, vg_np, typ, p0, int(steps), opt, name,
+                         "mph", progress, callback, info, accept=accept)
     rows = [prob(p) for p in res.history.params]
     last = rows[-1]
     return SpeedTuneResult(

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 import pytest
 
-from ridejax import cards, cli
+from ridejax import cards, catalog, cli
 from ridejax.bcret import DialogueEnded, classic_round, parse_spec, read_spec, run_dialogue
 from ridejax.errors import InputError
 
@@ -26,7 +26,7 @@ TRANSCRIPT = (DATA / "m151a1_transcript.txt").read_text().splitlines()
 """The whole session: OPTIONS answer 0, the data-entry answers, OPTIONS answer -1."""
 ANSWERS = TRANSCRIPT[1:-1]
 """The data-entry answers alone (what :func:`run_dialogue` asks)."""
-REPORT_FILE = cards.builtin_vehicle_path("m151a1")
+REPORT_FILE = catalog.builtin_vehicle_path("m151a1")
 
 # TR 12413 Appendix I, the BCRET session as printed, with the reading notes' OCR
 # corrections (2710,410; 719,1,0; 40; 10,1430; 4200; -480; "JOUNCE", "TANDEMS",
@@ -567,11 +567,11 @@ def test_menu_session_zero_pitch_and_data_check(tmp_path, monkeypatch, capsys):
 
 def test_menu_refuses_an_unknown_option_and_stops_on_eof(tmp_path, monkeypatch, capsys):
     ask_said: list[str] = []
-    from ridejax.bcret import _Asker
+    from ridejax.bcret import Asker
     from ridejax.commands.create import _option
 
     answers = iter(["7", "-1"])
-    a = _Asker(lambda p: next(answers), ask_said.append)
+    a = Asker(lambda p: next(answers), ask_said.append)
     assert a.ask("OPTION ? ", _option) == -1
     assert ask_said == ["  ** answer -1 (stop), 0 (data entry), 4 (zero pitch), 8 (data "
                         "check of TAPE8) or 9 (data check of TAPE9); please answer again"]

@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 from vehicles import VEHICLES
 
-from ridejax import bench
+from ridejax import bench, bench_flops
 from ridejax._baselines import NumpyOps, numpy_vehicle, profile_np
+from ridejax.catalog import load_terrain
 from ridejax.dynamics import (
     EXACT,
     JaxOps,
@@ -32,7 +33,7 @@ from ridejax.dynamics import (
 )
 from ridejax.equilibrium import static_equilibrium
 from ridejax.integrate import _Profile, make_road
-from ridejax.terrain import load_terrain, profile_at
+from ridejax.terrain import profile_at
 
 
 def _random_states(vehicle, rng, k):
@@ -131,7 +132,7 @@ def test_hlo_loop_count_of_a_known_loop():
         return jax.lax.scan(lambda c, _: (1.5 * c + 2.0, None), x, None, length=100)[0]
 
     hlo = jax.jit(f).lower(jnp.ones(64)).compile().as_text()
-    (body,) = bench._hlo_loop_ops(hlo, 100).values()
+    (body,) = bench_flops.hlo_loop_ops(hlo, 100).values()
     assert body["multiply"] == 64
     assert body["add"] == 64 + 1
 
@@ -142,7 +143,7 @@ def test_hlo_loop_count_of_a_known_loop():
         return jax.lax.scan(lambda c, _: (c @ phi, None), x, None, length=100)[0]
 
     hlo = jax.jit(g).lower(jnp.ones((16, 3))).compile().as_text()
-    (body,) = bench._hlo_loop_ops(hlo, 100).values()
+    (body,) = bench_flops.hlo_loop_ops(hlo, 100).values()
     assert body["dot"] == 2 * 16 * 3 * 3
 
 

@@ -21,13 +21,12 @@ from vehicles import truck_tandem_hitch
 
 from ridejax.cards import (
     SPACED_COLUMNS,
-    builtin_vehicle_path,
-    builtin_vehicles,
     format_vehicle,
     parse_vehicle,
     read_vehicle,
     write_vehicle,
 )
+from ridejax.catalog import builtin_vehicle_path, builtin_vehicles
 from ridejax.design import DesignSpace
 
 # A factor with no short decimal expansion: every scaled number is "computed".
@@ -138,7 +137,7 @@ def test_nine_columns_where_ten_would_touch():
     # ("1737.18522"), the spaced one leaves the blank ("1737.1852").  A number whose
     # exact text needs 10 columns keeps them (a file's 0.83333333 is written as
     # .83333333, the 1978 listings' style, which fits in 9).
-    from ridejax.cards import _fmt_f10
+    from ridejax._columns import format_f10 as _fmt_f10
 
     v = 1737.18522 + 2.2e-6
     assert len(_fmt_f10(v)) == 10 and _fmt_f10(v, SPACED_COLUMNS) == "1737.1852"

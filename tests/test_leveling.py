@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import ridejax
-from ridejax import cards, cli
+from ridejax import cards, catalog, cli
 from ridejax.bcret import CurveData, WheelData, assemble
 from ridejax.datacheck import CheckResult, data_check
 from ridejax.dynamics import suspension_deflections
@@ -204,7 +204,7 @@ def _png_ok(path):
 
 
 def test_cli_level_then_check(tmp_path, monkeypatch, capsys):
-    src = cards.builtin_vehicle_path("m151a1")
+    src = catalog.builtin_vehicle_path("m151a1")
     out = tmp_path / "lev.veh"
     assert cli.main(["level", str(src), "--travel", "5,4", "-o", str(out)]) == 0
     assert "LEVELED VEHICLE WRITTEN" in capsys.readouterr().out
@@ -240,12 +240,12 @@ def test_cli_level_piped_wrong_travel_stops(tmp_path, monkeypatch, capsys):
 
 
 def test_travel_reasked_at_a_terminal():
-    from ridejax.bcret import _Asker
+    from ridejax.bcret import Asker
     from ridejax.commands.create import ask_travel
 
     answers = iter(["0", "5", "five", "4"])
     said: list[str] = []
-    a = _Asker(lambda prompt: next(answers), said.append)
+    a = Asker(lambda prompt: next(answers), said.append)
     assert ask_travel(a, 2) == [5.0, 4.0]
     assert sum("must be > 0" in s for s in said) == 1
     assert sum("is not a number" in s for s in said) == 1

@@ -24,6 +24,7 @@ from vehicles import SPEEDS_MPH, VEHICLES, jeep, matrix_terrains
 
 from ridejax import metrics
 from ridejax import reference as R
+from ridejax.catalog import catalog, load_terrain
 from ridejax.dynamics import (
     DEFAULT_SMOOTHING,
     EXACT,
@@ -36,8 +37,7 @@ from ridejax.dynamics import (
 from ridejax.equilibrium import static_equilibrium
 from ridejax.errors import InputError
 from ridejax.integrate import make_road, simulate, steps_for
-from ridejax.run import load_terrain
-from ridejax.terrain import Terrain, catalog
+from ridejax.terrain import Terrain
 from ridejax.units import MPH
 
 # Agreement required by the issue (relative): exact-curve path, smoothed path.
@@ -68,7 +68,7 @@ def test_casadi_curves_equal_exact_jax_curves(name):
     veh = VEHICLES[name]()
     u = ca.SX.sym("u")
     for c, _ in _all_curves(veh):
-        f = ca.Function("c", [u], [R._CasadiOps.curve(c, u, "deflection")])
+        f = ca.Function("c", [u], [R.CasadiOps.curve(c, u, "deflection")])
         xs = np.asarray(c.x)
         span = max(1.0, float(np.ptp(xs)))
         pts = np.concatenate([np.linspace(xs[0] - span, xs[-1] + span, 101), xs,
@@ -88,7 +88,7 @@ def test_casadi_forces_equal_exact_jax_forces(name):
     q, v = ca.SX.sym("q", nd), ca.SX.sym("v", nd)
     h, hd, hs = ca.SX.sym("h", nw), ca.SX.sym("hd", nw), ca.SX.sym("hs")
     f = ca.Function("f", [q, v, h, hd, hs], [generalized_forces(
-        q, v, RoadInput(h, hd, hs), cveh, StaticReference(-0.3, -0.2, 0.0), R._CasadiOps())])
+        q, v, RoadInput(h, hd, hs), cveh, StaticReference(-0.3, -0.2, 0.0), R.CasadiOps())])
     q0 = np.asarray(R._static_casadi(cveh)[0])
     rng = np.random.default_rng(0)
     k = 300
@@ -203,7 +203,8 @@ def test_matrix_runs_are_not_trivial(matrix):
 @pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
 def test_every_shipped_terrain_ride_reference_equals_ride():
     """``ridejax ride --reference`` vs ``ridejax ride``: built-in jeep, 10 mph, catalog."""
-    from ridejax.run import load_vehicle, ride
+    from ridejax.catalog import load_vehicle
+    from ridejax.run import ride
 
     veh = load_vehicle("m151a1")
     terrains = {c["name"]: load_terrain(c["name"]) for c in catalog()}
