@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .curves import PiecewiseLinear, as_prepared, pad_prepared, smooth_ramp, smooth_step
+from .curves import PiecewiseLinear, as_prepared, knot_abscissae, pad_prepared, smooth_ramp, smooth_step
 from .units import G
 from .vehicle import Vehicle
 
@@ -65,6 +65,8 @@ __all__ = [
     "driver_acceleration",
     "point_acceleration",
     "suspension_deflections",
+    "WheelArrays",
+    "wheel_arrays",
 ]
 
 
@@ -277,11 +279,21 @@ def n_dof(vehicle: Vehicle) -> int:
     return 2 + vehicle.n_wheels + len(vehicle.tandems)
 
 
-def masses(vehicle: Vehicle) -> Float[Array, " ndof"]:
-    """Diagonal of the mass matrix, ``(ndof,)``: slug for heights, slug-ft^2 for angles."""
-    m = [vehicle.sprung_weight / (2.0 * G), vehicle.pitch_inertia / 2.0]
-    m += [w.weight / G for w in vehicle.wheels]
-    m += [t.inertia for t in vehicle.tandems]
+def masses(vehicle: Vehicle, arrays: WheelArrays | None = None) -> Float[Array, " ndof"]:
+    """Diagonal of the mass matrix, ``(ndof,)``: slug for heights, slug-ft^2 for angles.
+
+    ``arrays``: the vehicle's :func:`wheel_arrays`, if the caller has them: the wheel
+    masses are then one array operation, not one per wheel (the same values).
+    """
+    hull = [vehicle.sprung_weight / (2.0 * G), vehicle.pitch_inertia / 2.0]
+    beams = [t.inertia for t in vehicle.tandems]
+    if arrays is not None:
+        parts = [jnp.stack([jnp.asarray(v, dtype=float) for v in hull]),
+                 jnp.asarray(arrays.weight, dtype=float) / G]
+        if beams:
+            parts.append(jnp.stack([jnp.asarray(v, dtype=float) for v in beams]))
+        return jnp.concatenate(parts)
+    m = hull + [w.weight / G for w in vehicle.wheels] + beams
     return jnp.stack([jnp.asarray(v, dtype=float) for v in m])
 
 
@@ -321,11 +333,15 @@ def _attachments(q, v, vehicle: Vehicle, ops, trig=None):
     return out
 
 
-def suspension_deflections(q, v, vehicle: Vehicle, ops=JaxOps()):
-    """Deflection (ft) and deflection rate (ft/s) of each suspension, jounce positive."""
+def suspension_deflections(q, v, vehicle: Vehicle, ops=JaxOps(), arrays=None):
+    """Deflection (ft) and deflection rate (ft/s) of each suspension, jounce positive.
+
+    ``arrays``: as for :func:`generalized_forces`.
+    """
     n = vehicle.n_wheels
     if isinstance(ops, JaxOps) and ops.wheel_arrays:
-        h, hd = _attachment_arrays(q, v, vehicle, _trig(q, vehicle, ops), wheel_arrays(vehicle))
+        arrays = wheel_arrays(vehicle) if arrays is None else arrays
+        h, hd = _attachment_arrays(q, v, vehicle, _trig(q, vehicle, ops), arrays)
         return _wheels_of(q, n) - h, _wheels_of(v, n) - hd
     att = _attachments(q, v, vehicle, ops)
     d = [q[2 + i] - att[i][0] for i in range(n)]
@@ -463,15 +479,15 @@ def _attachment_arrays(q, v, vehicle: Vehicle, trig, arrays):
     hd = zd + arrays.x_att * c * thd
     if vehicle.tandems:
         # A tandem wheel hangs from its end of the beam: +-a sin(phi) from the pivot.
+        # Per beam, then gathered to the wheels (row 0: a zero for the wheels on none),
+        # so the program has one gather, not one term per wheel.
+        nt = len(vehicle.tandems)
         zero = jnp.zeros(())
-        s_phi, c_phi_rate = [], []
-        for i in range(n):
-            tw = vehicle.tandem_of(i)
-            k = None if tw is None else tw[0]
-            s_phi.append(zero if k is None else trig[1 + k][0])
-            c_phi_rate.append(zero if k is None else trig[1 + k][1] * v[2 + n + k])
-        h = h + arrays.arm * jnp.stack(s_phi)
-        hd = hd + arrays.arm * jnp.stack(c_phi_rate)
+        s_phi = jnp.stack([zero] + [trig[1 + k][0] for k in range(nt)])
+        c_phi_rate = jnp.stack([zero] + [trig[1 + k][1] * v[2 + n + k] for k in range(nt)])
+        beam = np.asarray(arrays.beam)
+        h = h + arrays.arm * s_phi[beam]
+        hd = hd + arrays.arm * c_phi_rate[beam]
     return h, hd
 
 
@@ -479,20 +495,29 @@ class WheelArrays(eqx.Module):
     """A vehicle's per-wheel constants as arrays over the wheels, made once per run.
 
     Attributes:
+        x: ``(N,)`` wheel positions from the CG, ft, positive forward.
         x_att: ``(N,)`` moment arm of each suspension (its ``x``, or its tandem's pivot),
             ft.
         weight: ``(N,)`` unsprung weights, lb.
         arm: ``(N,)`` signed beam arm of a tandem wheel (+a front, -a rear), 0 for the
             others, ft.
         groups: the wheels of each structure, stacked (:func:`wheel_groups`).
+        knots: ``(2N, K)`` the knot abscissae of each suspension spring, then of each
+            tire spring with its contact (0) first, NaN-padded to the longest, ft: where
+            the static forces bend (:func:`ridejax.equilibrium.static_equilibrium`).
         indices: the wheel indices of each group (static).
+        beam: for each wheel, ``1 + k`` for a wheel of tandem ``k``, 0 for the others
+            (static).
     """
 
+    x: Array
     x_att: Array
     weight: Array
     arm: Array
     groups: tuple
+    knots: Array
     indices: tuple = eqx.field(static=True)
+    beam: tuple = eqx.field(static=True, default=())
 
     def over(self, fun, *arrays):
         """``fun(wheel, *row)`` for every wheel by one ``jax.vmap`` per group; ``arrays``
@@ -511,41 +536,67 @@ class WheelArrays(eqx.Module):
 
 def wheel_arrays(vehicle: Vehicle) -> WheelArrays:
     """The :class:`WheelArrays` of ``vehicle`` (make it outside a time loop: the stacking
-    is then done once, not at every stage)."""
-    x_att, arm = [], []
+    is then done once, not at every stage).
+
+    Of a concrete vehicle (no leaf traced) they are made with NumPy, on the host: a
+    program that takes them as an argument then has no per-wheel operation at all (it
+    does not see each wheel's leaves), and no small eager XLA program is compiled to
+    stack them.  Under a trace they are made with ``jax.numpy`` (differentiable).  The
+    values are the same either way (the same IEEE operations).
+    """
+    xp = jnp if _traced(vehicle) else np
+    if xp is np:
+        vehicle = jax.tree.map(np.asarray, vehicle)
+    x_att, arm, beam = [], [], []
     for i, w in enumerate(vehicle.wheels):
         tw = vehicle.tandem_of(i)
         if tw is None:
             x_att.append(w.x)
-            arm.append(jnp.zeros(()))
+            arm.append(xp.zeros(()))
+            beam.append(0)
         else:
             t = vehicle.tandems[tw[0]]
             x_att.append(t.pivot_x)
             arm.append(tw[1] * t.arm)
-    groups = wheel_groups(vehicle.wheels)
-    return WheelArrays(jnp.stack(x_att), jnp.stack([w.weight for w in vehicle.wheels]),
-                       jnp.stack(arm), tuple(g for _, g in groups),
-                       tuple(tuple(i) for i, _ in groups))
+            beam.append(1 + tw[0])
+    groups = wheel_groups(vehicle.wheels, xp)
+    return WheelArrays(xp.stack([w.x for w in vehicle.wheels]), xp.stack(x_att), xp.stack([w.weight for w in vehicle.wheels]),
+                       xp.stack(arm), tuple(g for _, g in groups),
+                       _knot_rows(vehicle.wheels, xp), tuple(tuple(i) for i, _ in groups),
+                       tuple(beam))
 
 
-def wheel_groups(wheels) -> list[tuple[list[int], object]]:
+def _traced(tree) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(tree))
+
+
+def _knot_rows(wheels, xp):
+    """:attr:`WheelArrays.knots`: each spring's knots, then each tire's (0 first)."""
+    rows = [knot_abscissae(w.spring, xp) for w in wheels]
+    rows += [xp.concatenate([xp.zeros(1), knot_abscissae(w.tire_spring, xp)]) for w in wheels]
+    width = max(r.shape[0] for r in rows)
+    return xp.stack([xp.concatenate([r, xp.full(width - r.shape[0], xp.nan)]) for r in rows])
+
+
+def wheel_groups(wheels, xp=jnp) -> list[tuple[list[int], object]]:
     """The wheels in groups of one structure: ``[(indices, stacked wheel), ...]``.
 
     Every curve is in ramp-sum form, padded to the largest knot count of its kind on
     the vehicle (:func:`ridejax.curves.pad_prepared`: same values), so wheels differ in
     structure only by their damper (none, one-way, two-way).  The stacked wheel has
-    every leaf with a leading axis of the group's size, for ``jax.vmap``.
+    every leaf with a leading axis of the group's size, for ``jax.vmap``.  ``xp``:
+    ``jax.numpy``, or ``numpy`` for concrete wheels (:func:`wheel_arrays`).
     """
-    uniform = _uniform_wheels(wheels)
+    uniform = _uniform_wheels(wheels, xp)
     groups: dict = {}
     for i, w in enumerate(uniform):
-        key = (jax.tree.structure(w), tuple(jnp.shape(x) for x in jax.tree.leaves(w)))
+        key = (jax.tree.structure(w), tuple(np.shape(x) for x in jax.tree.leaves(w)))
         groups.setdefault(key, []).append(i)
-    return [(idx, jax.tree.map(lambda *xs: jnp.stack(xs), *[uniform[i] for i in idx]))
+    return [(idx, jax.tree.map(lambda *xs: xp.stack(xs), *[uniform[i] for i in idx]))
             for idx in groups.values()]
 
 
-def _uniform_wheels(wheels):
+def _uniform_wheels(wheels, xp=jnp):
     """The wheels with every curve in ramp-sum form (:class:`ridejax.curves._Prepared`),
     each kind of curve padded to the largest knot count of its kind on the vehicle."""
     kinds = ("spring", "damper", "tire_spring", "tire_damper")
@@ -555,7 +606,7 @@ def _uniform_wheels(wheels):
             return None if w.damper is None else w.damper.curve
         return getattr(w, kind)
 
-    prepared = [{k: None if curve(w, k) is None else as_prepared(curve(w, k)) for k in kinds}
+    prepared = [{k: None if curve(w, k) is None else as_prepared(curve(w, k), xp) for k in kinds}
                 for w in wheels]
     top = {k: max((len(p[k].knots) for p in prepared if hasattr(p[k], "knots")), default=0)
            for k in kinds}

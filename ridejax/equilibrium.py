@@ -59,6 +59,7 @@ from .dynamics import (
     RoadInput,
     Smoothing,
     StaticReference,
+    WheelArrays,
     generalized_forces,
     masses,
     n_dof,
@@ -102,7 +103,7 @@ def _solve_curve(curve, target, width, x0=0.0, iters=30):
     return jax.lax.fori_loop(0, iters, body, jnp.asarray(x0, dtype=float))
 
 
-def _initial_guess(vehicle: Vehicle, ops: JaxOps) -> Array:
+def _initial_guess(vehicle: Vehicle, ops: JaxOps, arrays: WheelArrays) -> Array:
     """The classic first guess, each spring at the average load (the fallback's start)."""
     w_def = ops.smoothing.deflection
     load = vehicle.sprung_weight / (2.0 * vehicle.n_wheels)  # the classic "average static load"
@@ -113,12 +114,12 @@ def _initial_guess(vehicle: Vehicle, ops: JaxOps) -> Array:
         return -t0, jnp.asarray(d0, dtype=float)
 
     # One loop per group of alike wheels, not two per wheel.
-    ws, ds = wheel_arrays(vehicle).over(wheel)
+    ws, ds = arrays.over(wheel)
     z = jnp.mean(ws - ds)
     return jnp.concatenate([jnp.stack([z, 0.0 * z]), ws, jnp.zeros(len(vehicle.tandems))])
 
 
-def _kinks(vehicle: Vehicle, ops: JaxOps):
+def _kinks(vehicle: Vehicle, ops: JaxOps, arrays: WheelArrays):
     """Where the static forces bend: each element's deflection and that curve's knots.
 
     Returns:
@@ -130,17 +131,15 @@ def _kinks(vehicle: Vehicle, ops: JaxOps):
     n = vehicle.n_wheels
     width = ops.smoothing.deflection
     # A traced width (the shared static program) always spreads; at 0 the two ends
-    # coincide, which adds repeated samples and changes no bracket.
+    # coincide, which adds repeated samples and changes no bracket.  The knots come
+    # stacked (WheelArrays.knots): one array operation, whatever the wheel count.  (Each
+    # row's NaN padding now sits between its two spreads: the same set of sample points,
+    # so the same sorted steps.)
     offsets = (0.0,) if is_static_width(width) and width == 0.0 else (-width, width)
-    spread = lambda x: jnp.concatenate([x + o for o in offsets])  # noqa: E731
-    rows = [spread(w.spring.x) for w in vehicle.wheels]
-    rows += [spread(jnp.concatenate([jnp.zeros(1), w.tire_spring.x])) for w in vehicle.wheels]
-    width_k = max(r.shape[0] for r in rows)
-    knots = jnp.stack([jnp.concatenate([r, jnp.full(width_k - r.shape[0], jnp.nan)])
-                       for r in rows])
+    knots = jnp.concatenate([jnp.asarray(arrays.knots) + o for o in offsets], axis=1)
 
     def deflections(q):
-        d, _ = suspension_deflections(q, jnp.zeros_like(q), vehicle, ops)
+        d, _ = suspension_deflections(q, jnp.zeros_like(q), vehicle, ops, arrays)
         return jnp.concatenate([d, -q[2 : 2 + n]])  # level ground at 0
 
     return deflections, knots
@@ -260,7 +259,7 @@ def _load(residual, q_classic, mass, tol, is_angle, kinks):
 
 
 def static_equilibrium(
-    vehicle: Vehicle, ops: JaxOps = JaxOps()
+    vehicle: Vehicle, ops: JaxOps = JaxOps(), arrays: WheelArrays | None = None
 ) -> tuple[Float[Array, " ndof"], Float[Array, ""]]:
     """Static state on level ground at height 0.
 
@@ -270,6 +269,11 @@ def static_equilibrium(
     Args:
         vehicle: the vehicle.
         ops: the curve backend (exact or smoothed), the same as the run's.
+        arrays: the vehicle's :func:`~ridejax.dynamics.wheel_arrays`, when the caller
+            made them (:func:`solve_static`: on the host, so that the program has no
+            per-wheel operation and does not read the wheels' own leaves); None makes
+            them here, from ``vehicle`` (differentiable).  Every per-wheel quantity of
+            the solve is read from them.
 
     Returns:
         ``(q0, residual)``: positions ``(ndof,)`` (ft, rad) and the largest remaining
@@ -284,34 +288,36 @@ def static_equilibrium(
     ref = StaticReference(zero, zero, zero)
     v0 = jnp.zeros(nd)
 
-    def residual(q, veh, arrays=None):
-        return generalized_forces(q, v0, road, veh, ref, ops, arrays)
+    def residual(q, veh, wheels):
+        return generalized_forces(q, v0, road, veh, ref, ops, wheels)
 
+    # Stacked once, outside the solver's loop (every force evaluation reads them).
+    arrays = wheel_arrays(bare) if arrays is None else arrays
     # The search runs on a gradient-stopped vehicle (a while_loop has no reverse mode);
     # the gradient comes from the implicit step below.
-    bare_ng = jax.lax.stop_gradient(bare)
-    arrays_ng = wheel_arrays(bare_ng)  # stacked once, outside the solver's loop
+    bare_ng, arrays_ng = jax.lax.stop_gradient((bare, arrays))
     res_ng = lambda q: residual(q, bare_ng, arrays_ng)  # noqa: E731
 
-    weight = bare_ng.sprung_weight / 2.0 + sum(w.weight for w in bare_ng.wheels)
+    weight = bare_ng.sprung_weight / 2.0 + jnp.sum(jnp.asarray(arrays_ng.weight))
     tol = _TOL_REL * weight
     dof = jnp.arange(nd)
     is_angle = (dof == 1) | (dof >= 2 + nw)  # hull pitch, then the tandem beams
-    q_d, q_n = _load(res_ng, _initial_guess(bare_ng, ops), masses(bare_ng), tol, is_angle,
-                     _kinks(bare_ng, ops))
+    q_d, q_n = _load(res_ng, _initial_guess(bare_ng, ops, arrays_ng), masses(bare_ng, arrays_ng),
+                     tol, is_angle, _kinks(bare_ng, ops, arrays_ng))
     res_d, res_n = (jnp.max(jnp.abs(res_ng(q))) for q in (q_d, q_n))
     # The loading's state, unless it does not balance and the classic Newton's does better.
     use_n = ~(res_d <= tol) & jnp.isfinite(res_n) & ~(res_n >= res_d)
     q_star = jax.lax.stop_gradient(jnp.where(use_n, q_n, q_d))
-    jac = jax.lax.stop_gradient(jax.jacfwd(residual)(q_star, bare_ng))
-    q0 = q_star - jnp.linalg.solve(jac, residual(q_star, bare))
-    res = jnp.max(jnp.abs(residual(jax.lax.stop_gradient(q0), bare_ng)))
+    jac = jax.lax.stop_gradient(jax.jacfwd(res_ng)(q_star))
+    q0 = q_star - jnp.linalg.solve(jac, residual(q_star, bare, arrays))
+    res = jnp.max(jnp.abs(res_ng(jax.lax.stop_gradient(q0))))
     return q0, res
 
 
 @kept(once=True)
-def _solved(vehicle: Vehicle, widths):
-    return static_equilibrium(vehicle, JaxOps(Smoothing(*(widths[i] for i in range(3)))))
+def _solved(vehicle: Vehicle, arrays: WheelArrays, widths):
+    return static_equilibrium(vehicle, JaxOps(Smoothing(*(widths[i] for i in range(3)))),
+                              arrays)
 
 
 def solve_static(vehicle: Vehicle, smoothing: Smoothing = EXACT):
@@ -331,4 +337,8 @@ def solve_static(vehicle: Vehicle, smoothing: Smoothing = EXACT):
     """
     # The widths are data, so exact and smoothed curves share the program.
     widths = np.array([smoothing.deflection, smoothing.rate, smoothing.force], float)
-    return _solved(physics_only(vehicle), widths)
+    vehicle = physics_only(vehicle)
+    # The wheels stacked on the host and passed as data: the program sees arrays over
+    # the wheels (its per-wheel leaves unread, so pruned), and compiles in nearly the
+    # same time whatever the wheel count (issue 12; test_compile_once holds its size).
+    return _solved(vehicle, wheel_arrays(vehicle), widths)

@@ -57,6 +57,7 @@ from .dynamics import (
     _trig,
     masses,
     n_dof,
+    WheelArrays,
     unstack,
     wheel_arrays,
 )
@@ -185,13 +186,14 @@ class _Profile(eqx.Module):
 
 
 def _road_at(vehicle: Vehicle, wheels: _Profile, ground: _Profile | None, speed, half_steps,
-             dt: float, zeros) -> RoadInput:
+             dt: float, zeros, x=None) -> RoadInput:
     """The ground under each wheel at time ``t = half_steps * dt / 2`` (a scalar).
 
     Heights ``(N,)`` ft and their rates ft/s, and the sprocket's raw-profile height
-    (``zeros`` when there is no sprocket: it is then never read).
+    (``zeros`` when there is no sprocket: it is then never read).  ``x``: the wheels'
+    positions ``(N,)`` ft when the caller has them stacked (default: the vehicle's).
     """
-    x = vehicle.wheel_x
+    x = vehicle.wheel_x if x is None else x
     x_front = jnp.max(x)
     t = half_steps * (0.5 * dt)
     front = -LEAD_FT + speed * t
@@ -323,6 +325,20 @@ def run_block(run: _Run, carry, k0, n: int, save: str = "all", *, fold=None, sta
             st = fold(st, k, sample)
         return (sim, st), _sample_out(sample, save)
 
+    # The wheel-arrays step keeps the state as (ndof,) arrays; a carry handed over as
+    # per-dof scalars (a run's start, shared with the per-dof kernels) is stacked here,
+    # outside the loop, and handed back in the form it came in.
+    per_dof_in = run.ops is not None and run.ops.wheel_arrays and isinstance(carry[0], tuple)
+    if per_dof_in:
+        carry = (jnp.stack(carry[0]), jnp.stack(carry[1]), carry[2])
+    carry, state, out = _blocks(body, carry, state, n, checkpoint, unroll)
+    if per_dof_in:
+        carry = (unstack(carry[0]), unstack(carry[1]), carry[2])
+    return carry, state, out
+
+
+def _blocks(body, carry, state, n: int, checkpoint, unroll: int):
+    """:func:`run_block`'s loop: ``n`` steps of ``body``, checkpointed as it says."""
     every = int(checkpoint) if checkpoint is not True and checkpoint is not False else 0
     if every > 1 and n >= 2 * every:
         n_blocks, tail = divmod(n, every)
@@ -445,7 +461,7 @@ class _Run(NamedTuple):
 
 def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
            n_steps: int | None, *, size: bool = True, static=None,
-           layout: str = "per_dof") -> _Run:
+           layout: str = "per_dof", arrays: WheelArrays | None = None) -> _Run:
     """The initial carry and the RK4 step of one run, shared by every time loop.
 
     ``step(carry, k)`` advances from ``t_k = k dt`` to ``t_{k+1}`` and returns the new
@@ -467,7 +483,11 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
     a program that does not grow with the wheel count, for kernels that run one run at
     a time and are compiled once per vehicle, where compiling is what the user waits
     for: a 12-wheel-a-side ride's block compiled in ~2.6x the jeep's time wheel by
-    wheel, ~1.1x over arrays).
+    wheel, ~1.1x over arrays).  Over arrays the state is ``(ndof,)`` arrays too (the
+    carry and samples' ``q, v, a``; :func:`run_block` takes and returns a per-dof carry
+    as it came), so the RK4 arithmetic is not one operation per dof either.  ``arrays``:
+    the vehicle's :func:`~ridejax.dynamics.wheel_arrays`, made on the host by an eager
+    caller (the program then reads no wheel's own leaves; default: made here).
     """
     if isinstance(road, Terrain):
         road = make_road(vehicle, road)
@@ -494,19 +514,52 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
         ground=ground0 if vehicle.sprocket else zeros,
     )
     ops = JaxOps(smoothing, wheel_arrays=layout == "wheel_arrays")
-    inv_m = 1.0 / masses(vehicle)
     xd, yd = vehicle.driver_x, vehicle.driver_y
-    # Curve constants (segment slopes, knots as scalars) computed once, outside the loop.
-    pveh = jax.tree.map(lambda c: _prepared(c) if isinstance(c, PiecewiseLinear) else c,
-                        vehicle, is_leaf=lambda c: isinstance(c, PiecewiseLinear))
+    if ops.wheel_arrays and arrays is not None:
+        # Every per-wheel constant is in ``arrays``; the wheels' curves are not read.
+        pveh = vehicle
+    else:
+        # Curve constants (segment slopes, knots as scalars) computed once, outside the loop.
+        pveh = jax.tree.map(lambda c: _prepared(c) if isinstance(c, PiecewiseLinear) else c,
+                            vehicle, is_leaf=lambda c: isinstance(c, PiecewiseLinear))
+        arrays = wheel_arrays(pveh) if ops.wheel_arrays else None
+    inv_m = 1.0 / masses(vehicle, arrays)
+    wheel_x = None if arrays is None else arrays.x
+
+    def make_arrays_step():
+        # The same RK4 step as make_step's, on (ndof,) arrays: every update is one
+        # array operation whatever the wheel count (elementwise, the same arithmetic).
+        def accel(q, v, r, trig=None):
+            trig = _trig(q, pveh, ops) if trig is None else trig
+            return _forces(q, v, r, pveh, ref, ops, trig, arrays) * inv_m
+
+        def stage(q, v):
+            qv = jax.lax.optimization_barrier(jnp.concatenate([q, v]))  # JaxOps.group
+            return qv[:nd], qv[nd:]
+
+        def step(carry, k):
+            q, v, r0 = carry
+            rm = _road_at(vehicle, wheels, ground, speed, 2 * k + 1, dt, zeros, wheel_x)
+            r1 = _road_at(vehicle, wheels, ground, speed, 2 * k + 2, dt, zeros, wheel_x)
+            trig0 = _trig(q, pveh, ops)
+            a0 = accel(q, v, r0, trig0)
+            q2, v2 = stage(q + 0.5 * dt * v, v + 0.5 * dt * a0)
+            a2 = accel(q2, v2, rm)
+            q3, v3 = stage(q + 0.5 * dt * v2, v + 0.5 * dt * a2)
+            a3 = accel(q3, v3, rm)
+            q4, v4 = stage(q + dt * v3, v + dt * a3)
+            a4 = accel(q4, v4, r1)
+            q_next = q + (dt / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v_next = v + (dt / 6.0) * (a0 + 2.0 * a2 + 2.0 * a3 + a4)
+            driver = _point_acceleration(*trig0[0], v[1], a0[0], a0[1], xd, yd)
+            return (q_next, v_next, r1), (q, v, a0, driver, r0)
+
+        return step
 
     def make_step(pveh, stages: bool = False):
         # The RK4 step over the prepared vehicle ``pveh`` (the discrete adjoint of
-        # ridejax.adjoint rebuilds it from its own curve inputs).  Its per-wheel
-        # constants are stacked here, once, not at every stage.  ``stages=True``
+        # ridejax.adjoint rebuilds it from its own curve inputs).  ``stages=True``
         # also returns the stage states and the roads each stage saw.
-        arrays = wheel_arrays(pveh) if ops.wheel_arrays else None
-
         def accel(q, v, r, trig=None):
             trig = _trig(q, pveh, ops) if trig is None else trig
             return unstack(_forces(q, v, r, pveh, ref, ops, trig, arrays) * inv_m)
@@ -549,9 +602,13 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
 
         return step
 
-    step = make_step(pveh)
-    r_first = _road_at(vehicle, wheels, ground, speed, 0, dt, zeros)
-    carry = (tuple(q0[i] for i in range(nd)), (zeros,) * nd, r_first)
+    r_first = _road_at(vehicle, wheels, ground, speed, 0, dt, zeros, wheel_x)
+    if ops.wheel_arrays:
+        step = make_arrays_step()
+        carry = (q0, jnp.zeros(nd), r_first)
+    else:
+        step = make_step(pveh)
+        carry = (tuple(q0[i] for i in range(nd)), (zeros,) * nd, r_first)
     return _Run(carry=carry, step=step, n_steps=None if n_steps is None else int(n_steps),
                 length_of_run=run_length(vehicle, road, speed), speed=speed,
                 static_residual=residual, static=(q_static, residual), pveh=pveh,

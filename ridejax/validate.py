@@ -43,9 +43,12 @@ from .dynamics import (
     JaxOps,
     RoadInput,
     StaticReference,
+    WheelArrays,
+    generalized_forces,
+    masses,
     n_dof,
     suspension_deflections,
-    vector_field,
+    wheel_arrays,
 )
 from .equilibrium import solve_static
 from .errors import InputError, SimulationError, warn
@@ -239,10 +242,14 @@ def _dof_names(vehicle: Vehicle) -> list[tuple[str, str]]:
 
 
 def _stiffest(vehicle: Vehicle) -> Vehicle:
-    """Every curve replaced by a line at its steepest segment; dampers two-way."""
+    """Every curve replaced by a line at its steepest segment; dampers two-way.
+
+    Eager, in NumPy (:func:`_slopes`: the same slopes as ``segment_slopes``), so that
+    its wheels go to :func:`_linearise` already stacked, as data.
+    """
 
     def line(c: PiecewiseLinear) -> PiecewiseLinear:
-        return PiecewiseLinear(jnp.zeros(1), jnp.zeros(1), jnp.max(jnp.abs(c.segment_slopes)))
+        return PiecewiseLinear(np.zeros(1), np.zeros(1), np.max(np.abs(_slopes(c))))
 
     wheels = tuple(
         dataclasses.replace(
@@ -255,13 +262,24 @@ def _stiffest(vehicle: Vehicle) -> Vehicle:
 
 
 @kept(once=True)
-def _linearise(vehicle: Vehicle, q0):
+def _linearise(vehicle: Vehicle, arrays: WheelArrays, stiff: WheelArrays, q0):
     """Deflections at the static state ``q0`` and the Jacobians of the vector field.
 
     The Jacobian ``d vector_field / d y`` at the static state (ground level at 0) is
     taken twice: with the vehicle's own curves (the segments it rests on) and with every
     curve replaced by its stiffest segment and the sprocket pressed 1e-3 ft into the
     ground, which bounds the fastest mode a run can reach (a wheel on its jounce stop).
+
+    Args:
+        vehicle: the vehicle (its wheels' own leaves are not read).
+        arrays: its :func:`~ridejax.dynamics.wheel_arrays`; ``stiff``: those of
+            :func:`_stiffest` of it.  Made on the host and passed as data, so the
+            program is one set of array operations over the wheels, whatever their
+            number (issue 12: compile time flat in the wheel count).
+        q0: ``(ndof,)`` the static state, ft/rad.
+
+    Returns:
+        ``(deflection (N,) ft, jacobian (2 ndof, 2 ndof), stiffest jacobian)``.
     """
     ops = JaxOps(EXACT)
     nd, nw = n_dof(vehicle), vehicle.n_wheels
@@ -274,14 +292,21 @@ def _linearise(vehicle: Vehicle, q0):
     )
     y0 = jnp.concatenate([q0, jnp.zeros(nd)])
 
-    def jac(veh, road):
-        return jax.jacfwd(lambda y: vector_field(0.0, y, (veh, road, ref, ops)))(y0)
+    def jac(wheels, road):
+        # vector_field's arithmetic, with the wheels read from ``wheels``.
+        def field(y):
+            q, v = y[:nd], y[nd:]
+            a = (generalized_forces(q, v, road, vehicle, ref, ops, wheels)
+                 / masses(vehicle, wheels))
+            return jnp.concatenate([v, a])
+
+        return jax.jacfwd(field)(y0)
 
     level = RoadInput(jnp.zeros(nw), jnp.zeros(nw), zero)
     hit = RoadInput(jnp.zeros(nw), jnp.zeros(nw),
                     (sp.clearance + 1e-3) if sp is not None else zero)
-    deflection, _ = suspension_deflections(q0, jnp.zeros(nd), vehicle, ops)
-    return deflection, jac(vehicle, level), jac(_stiffest(vehicle), hit)
+    deflection, _ = suspension_deflections(q0, jnp.zeros(nd), vehicle, ops, arrays)
+    return deflection, jac(arrays, level), jac(stiff, hit)
 
 
 def _fastest(jac: np.ndarray, vehicle: Vehicle, case: str, margin: float) -> ModeInfo:
@@ -493,8 +518,11 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
     weight = _f(v.sprung_weight) / 2 + sum(_f(w.weight) for w in v.wheels)
     if not (np.all(np.isfinite(q0)) and residual <= 1e-6 * weight):
         raise _no_static(v, x, residual, err)
+    bare = physics_only(v)
     defl, j_static, j_stiff = (np.asarray(a, float)
-                               for a in _linearise(physics_only(v), jnp.asarray(q0)))
+                               for a in _linearise(bare, wheel_arrays(bare),
+                                                   wheel_arrays(_stiffest(bare)),
+                                                   jnp.asarray(q0)))
     tire_defl = -q0[2 : 2 + n]
     # The run starts from this state: it must be one the divergence check accepts.
     for i in range(n):
