@@ -396,10 +396,12 @@ def _start(vehicle: Vehicle, road: Road, speed, dt: float, smoothing: Smoothing,
 
 
 @kept
-def _block(vehicle: Vehicle, road: Road, speed, static, carry, k0, dt: float,
-           smoothing: Smoothing, save: str):
+def _block(vehicle: Vehicle, arrays: WheelArrays, road: Road, speed, static, carry, k0,
+           dt: float, smoothing: Smoothing, save: str):
+    # ``arrays``: the vehicle's wheels stacked on the host (the program reads no wheel's
+    # own leaves: it does not grow with the wheel count).
     run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
-                 layout="wheel_arrays")
+                 layout="wheel_arrays", arrays=arrays)
     carry, _, out = run_block(run, carry, k0, BLOCK_STEPS, save)
     return carry, out
 
@@ -420,9 +422,10 @@ def _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save) -> Traje
     n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
     road = _bucketed(road)
     carry, static = _start(veh, road, speed, float(dt), smoothing, solve_static(veh, smoothing))
+    arrays = wheel_arrays(veh)
     parts = []
     for b in range(math.ceil(n / BLOCK_STEPS)):
-        carry, out = _block(veh, road, speed, static, carry,
+        carry, out = _block(veh, arrays, road, speed, static, carry,
                             jnp.asarray(b * BLOCK_STEPS, jnp.int32), float(dt), smoothing,
                             save)
         parts.append(out)

@@ -309,6 +309,14 @@ def _linearise(vehicle: Vehicle, arrays: WheelArrays, stiff: WheelArrays, q0):
     return deflection, jac(arrays, level), jac(stiff, hit)
 
 
+def _linearised(vehicle: Vehicle, q0):
+    """:func:`_linearise` of a concrete vehicle at its static state ``q0`` (eager): the
+    wheels, its own and the stiffest, stacked here on the host and passed as data."""
+    bare = physics_only(vehicle)
+    return _linearise(bare, wheel_arrays(bare), wheel_arrays(_stiffest(bare)),
+                      jnp.asarray(q0, dtype=float))
+
+
 def _fastest(jac: np.ndarray, vehicle: Vehicle, case: str, margin: float) -> ModeInfo:
     lam, vec = np.linalg.eig(jac)
     k = int(np.argmax(np.abs(lam)))
@@ -518,11 +526,7 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
     weight = _f(v.sprung_weight) / 2 + sum(_f(w.weight) for w in v.wheels)
     if not (np.all(np.isfinite(q0)) and residual <= 1e-6 * weight):
         raise _no_static(v, x, residual, err)
-    bare = physics_only(v)
-    defl, j_static, j_stiff = (np.asarray(a, float)
-                               for a in _linearise(bare, wheel_arrays(bare),
-                                                   wheel_arrays(_stiffest(bare)),
-                                                   jnp.asarray(q0)))
+    defl, j_static, j_stiff = (np.asarray(a, float) for a in _linearised(v, q0))
     tire_defl = -q0[2 : 2 + n]
     # The run starts from this state: it must be one the divergence check accepts.
     for i in range(n):

@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 
+import jax
 import numpy as np
 import pytest
 from helpers import REPO
@@ -253,3 +254,52 @@ def test_an_unwritable_cache_warns_and_compiles(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "compilation cache" in r.stderr and "compiling without it" in r.stderr
     assert json.loads(r.stdout)["method"] == "rk4"
+
+
+def _program_size(fn) -> int:
+    """Operations of the largest program ``fn`` (an eager entry point) compiles: the
+    equations of that top-level jit's jaxpr, nested ones (loop bodies, inner jits)
+    included.  (The eager operations around it are traced too, each its own small
+    program in a real call, compiled once per shape: not counted.)"""
+
+    def count(eqns) -> int:
+        n = 0
+        for eqn in eqns:
+            n += 1
+            for p in eqn.params.values():
+                for sub in p if isinstance(p, tuple | list) else (p,):
+                    sub = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr's own
+                    if hasattr(sub, "eqns"):
+                        n += count(sub.eqns)
+        return n
+
+    return max(count([eqn]) for eqn in jax.make_jaxpr(fn)().jaxpr.eqns)
+
+
+def test_one_shot_programs_do_not_grow_with_the_wheel_count(monkeypatch):
+    """Issue 12: compile time nearly flat in the wheel count.  The static solve and the
+    validation's linearisation take the wheels stacked (``WheelArrays``, made on the
+    host) and evaluate them as array operations, so their programs have nearly the
+    same operations for 12 wheels a side as for 2: measured 4 327 -> 4 507 equations
+    (1.04x: a ``stop_gradient`` of each wheel's unread leaves, pruned before lowering:
+    the StableHLO is 5 645 lines both) and 890 -> 890.  Written wheel by wheel
+    (each wheel's curves separate leaves, stacked or evaluated inside the program) they
+    had 5 219 -> 9 219 (1.77x) and 1 337 -> 3 237 (2.4x), and XLA's compile time
+    followed (static solve 2.6 -> 4.4 CPU-s, linearisation 0.6 -> 1.6).  The bound of
+    1.1x leaves room for a constant or two per wheel, not for a term per wheel."""
+    from ridejax import _aot
+    from ridejax.bench_process import spread_wheels
+    from ridejax.dynamics import DEFAULT_SMOOTHING
+    from ridejax.equilibrium import solve_static
+    from ridejax.validate import _linearised
+
+    monkeypatch.setattr(_aot, "_FOLDER", [None])  # the jitted programs, not exported ones
+    sizes = {}
+    for n in (2, 12):
+        veh = VEH if n == 2 else spread_wheels(VEH, n)
+        q0 = np.zeros(2 + n)  # the state; its values do not shape the program
+        sizes[n] = (_program_size(lambda v=veh: solve_static(v, DEFAULT_SMOOTHING)),
+                    _program_size(lambda v=veh, q=q0: _linearised(v, q)))
+    for what, small, large in zip(("static solve", "linearisation"), *sizes.values(),
+                                  strict=True):
+        assert large <= 1.1 * small, (what, small, large)
