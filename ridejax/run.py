@@ -23,7 +23,7 @@ from . import metrics
 from . import validate as _validate
 from ._aot import kept
 from ._io import atomic_savez, load_npz
-from .dynamics import EXACT, Smoothing
+from .dynamics import EXACT, Smoothing, wheel_arrays
 from .equilibrium import solve_static
 from .errors import InputError
 from .integrate import (
@@ -53,12 +53,12 @@ def _start(vehicle: Vehicle, road: Road, speed, static, dt: float, smoothing: Sm
 
 @kept
 def _block(vehicle: Vehicle, road: Road, speed, static, carry, acc, k0, dt: float,
-           smoothing: Smoothing):
+           smoothing: Smoothing, arrays):
     """``BLOCK_STEPS`` RK4 steps from step ``k0`` (a runtime value): the carry, the ride
     metrics accumulated so far (:class:`~ridejax.streaming.RideAccumulator`) and the
-    samples."""
+    samples.  ``arrays``: the vehicle's wheels stacked on the host (``wheel_arrays``)."""
     run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
-                 layout="wheel_arrays")
+                 layout="wheel_arrays", arrays=arrays)
     meter = RideAccumulator.of(run, dt)
     carry, acc, out = run_block(run, carry, k0, BLOCK_STEPS, fold=meter.update, state=acc)
     return carry, acc, out, meter.finish(acc)
@@ -80,11 +80,12 @@ def _run_blocks(vehicle: Vehicle, road: Road, speed: float, n: int, dt: float,
     if static is not None:
         static = tuple(jnp.asarray(x, dtype=float) for x in static)
     carry, static, acc = _start(veh, road, speed, static, dt, smoothing)
+    arrays = wheel_arrays(veh)
     parts = []
     for b in range(math.ceil(n / BLOCK_STEPS)):
         k0 = jnp.asarray(b * BLOCK_STEPS, jnp.int32)
         carry, acc, out, met = _block(veh, road, speed, static, carry, acc, k0, dt,
-                                      smoothing)
+                                      smoothing, arrays)
         parts.append(out)
     q, v, a, driver, road_h = (np.concatenate([np.asarray(p[i]) for p in parts])[:n]
                                for i in range(5))
