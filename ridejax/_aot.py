@@ -28,7 +28,7 @@ from pathlib import Path
 import equinox as eqx
 import jax
 
-__all__ = ["kept", "set_folder"]
+__all__ = ["kept", "set_folder", "top_level"]
 
 _FOLDER: list[Path | None] = [None]
 _LOADED: dict[str, object] = {}
@@ -108,7 +108,7 @@ def _load_or_export(fun, key: str, static, treedef, leaves):
     return exp
 
 
-def _top_level() -> bool:
+def top_level() -> bool:
     """Whether no JAX trace is active (jit, grad, vmap): a call here is compiled alone."""
     try:
         from jax._src.core import trace_state_clean
@@ -144,11 +144,11 @@ def kept(fun=None, *, once: bool = False):
     @functools.wraps(fun)
     def call(*args):
         if _FOLDER[0] is None:
-            return jitted(_top_level())(*args)
+            return jitted(top_level())(*args)
         dyn, static = eqx.partition(args, eqx.is_array)
         leaves, treedef = jax.tree.flatten(dyn)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):
-            return jitted(_top_level())(*args)
+            return jitted(top_level())(*args)
         # The dict key is cheap to build (hashable pieces); the file key (a digest of
         # their text and the source) only on a first call.
         fast = (fun, treedef, _hashable(static),
@@ -165,7 +165,7 @@ def kept(fun=None, *, once: bool = False):
                 run = None
             _LOADED[fast] = run
         if run is None:
-            return jitted(_top_level())(*args)
-        return run[_top_level()](*leaves)
+            return jitted(top_level())(*args)
+        return run[top_level()](*leaves)
 
     return call

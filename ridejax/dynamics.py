@@ -47,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._aot import top_level
 from .curves import PiecewiseLinear, as_prepared, knot_abscissae, pad_prepared, smooth_ramp, smooth_step
 from .units import G
 from .vehicle import Vehicle
@@ -538,13 +539,16 @@ def wheel_arrays(vehicle: Vehicle) -> WheelArrays:
     """The :class:`WheelArrays` of ``vehicle`` (make it outside a time loop: the stacking
     is then done once, not at every stage).
 
-    Of a concrete vehicle (no leaf traced) they are made with NumPy, on the host: a
+    Called eagerly (no trace active: the eager entry points, e.g.
+    :func:`ridejax.equilibrium.solve_static`) they are made with NumPy, on the host: a
     program that takes them as an argument then has no per-wheel operation at all (it
     does not see each wheel's leaves), and no small eager XLA program is compiled to
-    stack them.  Under a trace they are made with ``jax.numpy`` (differentiable).  The
-    values are the same either way (the same IEEE operations).
+    stack them.  Under a trace (jit, vmap, grad; a concrete vehicle closed over
+    included) they are made with ``jax.numpy``, inside the traced program, as before
+    (differentiable; the program XLA compiles is the one it was).  The values are the
+    same either way (the same IEEE operations).
     """
-    xp = jnp if _traced(vehicle) else np
+    xp = np if top_level() and not _traced(vehicle) else jnp
     if xp is np:
         vehicle = jax.tree.map(np.asarray, vehicle)
     x_att, arm, beam = [], [], []
