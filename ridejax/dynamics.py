@@ -550,7 +550,29 @@ def wheel_arrays(vehicle: Vehicle) -> WheelArrays:
     """
     xp = np if top_level() and not _traced(vehicle) else jnp
     if xp is np:
+        # Building them costs ~2 ms a wheel in Python (module constructions); an eager
+        # ride asks for them several times (static solve, validation, the blocks), so
+        # the last few are kept, keyed by the vehicle's values (its structure and every
+        # leaf's bytes: ~2 ms to read at 12 wheels a side).
         vehicle = jax.tree.map(np.asarray, vehicle)
+        leaves, tree = jax.tree.flatten(vehicle)
+        key = (tree, tuple((x.shape, x.dtype.str, x.tobytes()) for x in leaves))
+        hit = _HOST_ARRAYS.get(key)
+        if hit is None:
+            hit = _wheel_arrays(vehicle, np)
+            _HOST_ARRAYS[key] = hit
+            while len(_HOST_ARRAYS) > 8:
+                _HOST_ARRAYS.pop(next(iter(_HOST_ARRAYS)))
+        return hit
+    return _wheel_arrays(vehicle, jnp)
+
+
+# The host WheelArrays last made (see wheel_arrays): NumPy arrays never written to.
+_HOST_ARRAYS: dict = {}
+
+
+def _wheel_arrays(vehicle: Vehicle, xp) -> WheelArrays:
+    """:func:`wheel_arrays` made with ``xp`` (``numpy`` or ``jax.numpy``), uncached."""
     x_att, arm, beam = [], [], []
     for i, w in enumerate(vehicle.wheels):
         tw = vehicle.tandem_of(i)
@@ -564,8 +586,8 @@ def wheel_arrays(vehicle: Vehicle) -> WheelArrays:
             arm.append(tw[1] * t.arm)
             beam.append(1 + tw[0])
     groups = wheel_groups(vehicle.wheels, xp)
-    return WheelArrays(xp.stack([w.x for w in vehicle.wheels]), xp.stack(x_att), xp.stack([w.weight for w in vehicle.wheels]),
-                       xp.stack(arm), tuple(g for _, g in groups),
+    return WheelArrays(xp.stack([w.x for w in vehicle.wheels]), xp.stack(x_att),
+                       xp.stack([w.weight for w in vehicle.wheels]), xp.stack(arm), tuple(g for _, g in groups),
                        _knot_rows(vehicle.wheels, xp), tuple(tuple(i) for i, _ in groups),
                        tuple(beam))
 
