@@ -65,10 +65,11 @@ veh = ridejax.load_vehicle("m151a1")
 n = int(sys.argv[1])
 veh = veh if n == 2 else spread_wheels(veh, n)
 stats = compile_stats()
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 ridejax.ride(veh, ridejax.load_terrain("BUMPS3"), 10.0)
-print(json.dumps({"wall_s": time.perf_counter() - t0, "compile_s": stats.compile_s,
-                  "trace_s": stats.trace_s, "lower_s": stats.lower_s}))
+print(json.dumps({"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+                  "compile_s": stats.compile_s, "trace_s": stats.trace_s,
+                  "lower_s": stats.lower_s}))
 """
 
 
@@ -184,7 +185,12 @@ def format_process(p: dict) -> list[str]:
              f" s = {r['compile_12_wheels_vs_jeep']:.2f}"
              f"{mark('compile_12_wheels_vs_jeep', r['compile_12_wheels_vs_jeep'])}; trace + "
              f"lower {p['compile_12_wheels']['trace_s'] + p['compile_12_wheels']['lower_s']:.2f}"
-             f" s / {p['compile_jeep']['trace_s'] + p['compile_jeep']['lower_s']:.2f} s"]
+             f" s / {p['compile_jeep']['trace_s'] + p['compile_jeep']['lower_s']:.2f} s",
+             # XLA's compile seconds are wall time and swing with the load; the process's
+             # CPU over the whole first ride (trace, compile, run) is the steadier figure.
+             f"   CPU of that whole first ride, 12 wheels a side / the jeep's: "
+             f"{p['compile_12_wheels']['cpu_s']:.2f} s / {p['compile_jeep']['cpu_s']:.2f} s"
+             f" = {p['compile_12_wheels']['cpu_s'] / p['compile_jeep']['cpu_s']:.2f}"]
     if "surface_warm_s" in p:
         lines += [
             f"   surface 10 x 30: warm {p['surface_warm_s']:.2f} s = "

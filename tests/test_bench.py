@@ -169,3 +169,18 @@ def test_bench_tiny_reports_every_figure():
     assert r["gradient"]["check"]["value_matches_forward"]
     assert r["baselines"]["reference"]["available"]
     assert r["machine"]["cpu"]["cores"] >= 1
+
+
+def test_section_6_report_states_both_wheel_ratios():
+    """Section 6's report from given figures (no process run): the wheel-count ratio of
+    XLA's compile seconds against its target, and the steadier CPU ratio of the first ride."""
+    from ridejax.bench_process import format_process
+
+    fig = {"unit_s": 2.0, "ride_warm_s": 3.0, "ride_cold_s": 10.0, "ride_no_cache_s": 9.0,
+           "compile_jeep": {"compile_s": 4.0, "cpu_s": 8.0, "trace_s": 1.0, "lower_s": 0.5},
+           "compile_12_wheels": {"compile_s": 7.0, "cpu_s": 6.0, "trace_s": 1.5,
+                                 "lower_s": 0.5},
+           "ratios": {"ride_warm_units": 1.5, "compile_12_wheels_vs_jeep": 7.0 / 4.0}}
+    text = "\n".join(format_process(fig))
+    assert "7.00 s / 4.00 s = 1.75 (target <= 1.5, NOT MET)" in text
+    assert "6.00 s / 8.00 s = 0.75" in text
