@@ -79,7 +79,7 @@ def _compile_figure(n_wheels: int, env: dict) -> dict:
 
 
 def _terrains() -> str:
-    from .terrain import catalog_dir
+    from .catalog import catalog_dir
 
     return str(Path(catalog_dir()) / "random")
 

@@ -388,12 +388,3 @@ def _inches_text(h_ft: float) -> str:
     inches = h_ft * 12.0
     return f"{inches:g}" if abs(inches - round(inches)) > 1e-9 else str(round(inches))
 
-
-def __getattr__(name: str):
-    # Transitional: ridejax.bench_process still reads ``catalog_dir`` here; the catalog is
-    # ridejax.catalog's.  Goes when bench_process imports it from there.
-    if name == "catalog_dir":
-        from .catalog import catalog_dir
-
-        return catalog_dir
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -33,9 +33,6 @@ PENDING: dict[tuple[str, str], str] = {
     ("ridejax.adjoint", "ridejax.integrate"):
         "adjoint takes integrate._sample_out, and integrate calls adjoint (integrate.py "
         "is another part's)",
-    ("ridejax.terrain", "ridejax.catalog"):
-        "terrain.__getattr__ forwards catalog_dir to ridejax.catalog for bench_process "
-        "(bench_process.py is another part's); goes when it imports ridejax.catalog",
 }
 """Function-level imports left out of the second graph until the part of issue 20 that
 may edit their modules: ``(importer, imported): why``."""
