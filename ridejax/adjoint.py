@@ -266,8 +266,6 @@ def adjoint_samples(run, n: int, save: str):
     :func:`ridejax.integrate.run_block` returns them), with the hand-written reverse
     pass.  ``run`` from :func:`ridejax.integrate._setup` of a :func:`supported` vehicle.
     """
-    from .integrate import _sample_out
-
     pveh, ops, dt = run.pveh, run.ops, run.dt
     if not _prepared_ok(pveh):
         raise ValueError("checkpoint='adjoint' needs curves of at most 16 knots")
@@ -280,7 +278,7 @@ def adjoint_samples(run, n: int, save: str):
 
         def body(c, k):
             res = step(c, k)
-            out = _sample_out(res[1], save)
+            out = run.stored(res[1], save)
             if not stages:
                 return res[0], out
             # The step's start, one row per step.  Storing the four stages instead (~50

@@ -461,6 +461,12 @@ class _Run(NamedTuple):
     ops: JaxOps | None = None
     dt: float | None = None
 
+    @staticmethod
+    def stored(sample, save: str):
+        """A sample of :attr:`step` as the time loops store it under ``save`` (what
+        :func:`run_block` returns per step; :mod:`ridejax.adjoint` stores the same)."""
+        return _sample_out(sample, save)
+
 
 def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
            n_steps: int | None, *, size: bool = True, static=None,

@@ -30,9 +30,6 @@ PENDING: dict[tuple[str, str], str] = {
     ("ridejax._aot", "ridejax.xla_options"):
         "_aot asks xla_options for quick_compile_options, and xla_options."
         "use_compilation_cache sets _aot's folder (_aot.py is another part's)",
-    ("ridejax.adjoint", "ridejax.integrate"):
-        "adjoint takes integrate._sample_out, and integrate calls adjoint (integrate.py "
-        "is another part's)",
 }
 """Function-level imports left out of the second graph until the part of issue 20 that
 may edit their modules: ``(importer, imported): why``."""
@@ -163,7 +160,6 @@ def test_readme_layout_names_every_module():
 
 PENDING_PRIVATE: dict[tuple[str, str], str] = {
     ("ridejax.adjoint", "ridejax.curves._Prepared"): "curves.py is another part's",
-    ("ridejax.adjoint", "ridejax.integrate._sample_out"): "integrate.py is another part's",
     ("ridejax.integrate", "ridejax.curves._prepared"): "curves.py is another part's",
     ("ridejax.integrate", "ridejax.dynamics._forces"): "dynamics.py is another part's",
     ("ridejax.integrate", "ridejax.dynamics._point_acceleration"):
