@@ -131,7 +131,7 @@ def kept(fun=None, *, once: bool = False):
     @functools.cache
     def quick() -> dict | None:
         # Asked at the first call, of the backend then running.
-        from .xla_options import quick_compile_options
+        from ._compile_options import quick_compile_options
 
         return quick_compile_options() or None
 

@@ -27,9 +27,6 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "ridejax"
 
 PENDING: dict[tuple[str, str], str] = {
-    ("ridejax._aot", "ridejax.xla_options"):
-        "_aot asks xla_options for quick_compile_options, and xla_options."
-        "use_compilation_cache sets _aot's folder (_aot.py is another part's)",
 }
 """Function-level imports left out of the second graph until the part of issue 20 that
 may edit their modules: ``(importer, imported): why``."""

@@ -55,13 +55,13 @@ def test_set_before_the_backend_starts_and_refused_after():
 def test_quick_compile_drops_an_option_this_xla_does_not_know(monkeypatch):
     """XLA is retiring the older CPU emitters: once it no longer knows the option, the
     one-shot programs must still compile (without it), not fail the run."""
-    from ridejax import xla_options
+    from ridejax import _compile_options, xla_options
 
-    monkeypatch.setattr(xla_options, "QUICK_COMPILE_OPTIONS",
+    monkeypatch.setattr(_compile_options, "QUICK_COMPILE_OPTIONS",
                         {"xla_backend_optimization_level": 0, "xla_no_such_option": True})
-    monkeypatch.setattr(xla_options, "_QUICK", [])
+    monkeypatch.setattr(_compile_options, "_QUICK", [])
     assert xla_options.quick_compile_options() == {"xla_backend_optimization_level": 0}
-    monkeypatch.setattr(xla_options, "_QUICK", [])
+    monkeypatch.setattr(_compile_options, "_QUICK", [])
     monkeypatch.setenv("RIDEJAX_QUICK_COMPILE", "0")
     assert xla_options.quick_compile_options() == {}
 
