@@ -14,7 +14,7 @@ of the continuous equations:
 * the reverse scan applies, per stage, the transpose of the forces' Jacobian written out
   term by term (the kinematics, each curve's slope ``slope_lo + sum_j dslope_j
   ramp'(u - x_j)``, the tire's contact ramps), and accumulates the cotangents of the
-  suspension spring and damper curves' constants (:class:`ridejax.curves._Prepared`:
+  suspension spring and damper curves' constants (:class:`ridejax.curves.PreparedCurve`:
   ``y0, slope_lo, x0``, knots, slope changes), which JAX then carries back to the
   breakpoints and through the static equilibrium to the initial state.
 
@@ -47,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-from .curves import _Prepared, smooth_ramp, smooth_step
+from .curves import PreparedCurve, smooth_ramp, smooth_step
 from .dynamics import sincos, unstack
 
 __all__ = ["supported", "adjoint_samples"]
@@ -65,7 +65,7 @@ def _prepared_ok(pveh) -> bool:
         curves = [w.spring, w.tire_spring, w.tire_damper]
         if w.damper is not None:
             curves.append(w.damper.curve)
-        if not all(isinstance(c, _Prepared) for c in curves):
+        if not all(isinstance(c, PreparedCurve) for c in curves):
             return False
     return True
 
@@ -195,14 +195,14 @@ class _Curves(eqx.Module):
     def __add__(self, other: _Curves) -> _Curves:
         return jax.tree.map(jnp.add, self, other)
 
-    def prepared(self, i: int) -> _Prepared | None:
-        """Wheel ``i``'s entry as a :class:`ridejax.curves._Prepared` (None: no curve)."""
+    def prepared(self, i: int) -> PreparedCurve | None:
+        """Wheel ``i``'s entry as a :class:`ridejax.curves.PreparedCurve` (None: no curve)."""
         k = self.counts[i]
         if k < 0:
             return None
-        return _Prepared(self.y0[i], self.slope_lo[i], self.x0[i],
-                         tuple(self.knots[i, j] for j in range(k)),
-                         tuple(self.dslopes[i, j] for j in range(k)))
+        return PreparedCurve(self.y0[i], self.slope_lo[i], self.x0[i],
+                             tuple(self.knots[i, j] for j in range(k)),
+                             tuple(self.dslopes[i, j] for j in range(k)))
 
 
 def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
@@ -264,7 +264,7 @@ def _stage_vjp(geo, ops, inv_m, q, v, r, g_a, cur, acc):
 def adjoint_samples(run, n: int, save: str):
     """The samples of ``n`` steps of ``run`` from its initial carry (as
     :func:`ridejax.integrate.run_block` returns them), with the hand-written reverse
-    pass.  ``run`` from :func:`ridejax.integrate._setup` of a :func:`supported` vehicle.
+    pass.  ``run`` from :func:`ridejax.integrate.setup_run` of a :func:`supported` vehicle.
     """
     pveh, ops, dt = run.pveh, run.ops, run.dt
     if not _prepared_ok(pveh):

@@ -196,7 +196,7 @@ class PiecewiseLinear(eqx.Module):
         return s, intercepts, ends
 
 
-class _Prepared(eqx.Module):
+class PreparedCurve(eqx.Module):
     """A curve's ramp-sum constants as separate scalars, computed once (:func:`_prepared`).
 
     Evaluates exactly as :meth:`PiecewiseLinear.__call__` (same operations, same order),
@@ -223,7 +223,7 @@ def _split(a) -> tuple:
     return tuple(jnp.squeeze(p, 0) for p in jax.lax.split(a, [1] * a.shape[0]))
 
 
-def _prepared(c: PiecewiseLinear, xp=jnp) -> PiecewiseLinear | _Prepared:
+def _prepared(c: PiecewiseLinear, xp=jnp) -> PiecewiseLinear | PreparedCurve:
     """The curve ready for repeated evaluation (a time loop); itself if not unrolled.
 
     ``xp=numpy`` prepares a concrete curve on the host (NumPy scalars; the same IEEE
@@ -237,26 +237,26 @@ def _prepared(c: PiecewiseLinear, xp=jnp) -> PiecewiseLinear | _Prepared:
         lo, hi = np.asarray(c.slope_lo, float), np.asarray(c.slope_hi, float)
         xs, ys = tuple(x[j] for j in range(k)), tuple(y[j] for j in range(k))
         if c.n_segments == 1:
-            return _Prepared(ys[0], lo, xs[0], (), ())
+            return PreparedCurve(ys[0], lo, xs[0], (), ())
         slopes = np.concatenate([lo[None], np.diff(y) / np.diff(x), hi[None]])
         d = np.diff(slopes)
-        return _Prepared(ys[0], lo, xs[0], xs, tuple(d[j] for j in range(k)))
+        return PreparedCurve(ys[0], lo, xs[0], xs, tuple(d[j] for j in range(k)))
     xs, ys = _split(c.x), _split(c.y)
     if c.n_segments == 1:
-        return _Prepared(ys[0], c.slope_lo, xs[0], (), ())
-    return _Prepared(ys[0], c.slope_lo, xs[0], xs, _split(jnp.diff(c.segment_slopes)))
+        return PreparedCurve(ys[0], c.slope_lo, xs[0], (), ())
+    return PreparedCurve(ys[0], c.slope_lo, xs[0], xs, _split(jnp.diff(c.segment_slopes)))
 
 
 def as_prepared(c, xp=jnp):
-    """``c`` in ramp-sum form (:class:`_Prepared`) where it can be (see :func:`_prepared`;
+    """``c`` in ramp-sum form (:class:`PreparedCurve`) where it can be (see :func:`_prepared`;
     ``xp`` as there); a curve already prepared, or None, as it is."""
-    return c if c is None or isinstance(c, _Prepared) else _prepared(c, xp)
+    return c if c is None or isinstance(c, PreparedCurve) else _prepared(c, xp)
 
 
 def knot_abscissae(c, xp=jnp):
     """The knots ``(K,)`` of a curve, in breakpoint form or prepared (:func:`as_prepared`:
     a single line's one knot is its ``x0``); ``xp``: ``jax.numpy`` or ``numpy``."""
-    if isinstance(c, _Prepared):
+    if isinstance(c, PreparedCurve):
         return xp.stack(c.knots) if c.knots else xp.reshape(xp.asarray(c.x0), (1,))
     return xp.asarray(c.x, dtype=float)
 
@@ -266,12 +266,12 @@ def pad_prepared(c, n_knots: int):
     at its first knot: it evaluates to the same values (every added term is an exact
     zero), so curves of different knot counts stack into one array of curves.  Anything
     else is returned as it is."""
-    if not isinstance(c, _Prepared) or len(c.knots) >= n_knots:
+    if not isinstance(c, PreparedCurve) or len(c.knots) >= n_knots:
         return c
     extra = n_knots - len(c.knots)
     zero = (np.zeros_like if isinstance(c.x0, (np.ndarray, np.generic)) else jnp.zeros_like)(c.x0)
-    return _Prepared(c.y0, c.slope_lo, c.x0, c.knots + (c.x0,) * extra,
-                     c.dslopes + (zero,) * extra)
+    return PreparedCurve(c.y0, c.slope_lo, c.x0, c.knots + (c.x0,) * extra,
+                         c.dslopes + (zero,) * extra)
 
 
 def from_card(

@@ -227,7 +227,7 @@ class JaxOps:
             does not grow with the wheel count; for the static solve, the validation's
             linearisation, anything compiled per vehicle and run once) or wheel by wheel
             (False: the RK4 time loop, where the per-dof scalars of
-            :func:`ridejax.integrate._setup` vectorize across a batch of runs; the
+            :func:`ridejax.integrate.setup_run` vectorize across a batch of runs; the
             arrays layout measured 0.7-0.85x the batched throughput on the jeep and
             0.5x on tracked6).
     """
@@ -298,7 +298,7 @@ def masses(vehicle: Vehicle, arrays: WheelArrays | None = None) -> Float[Array, 
     return jnp.stack([jnp.asarray(v, dtype=float) for v in m])
 
 
-def _trig(q, vehicle: Vehicle, ops):
+def pitch_trig(q, vehicle: Vehicle, ops):
     """``(sin, cos)`` of the hull pitch and of each tandem beam's pitch, evaluated once."""
     n = vehicle.n_wheels
     angles = [q[1]] + [q[2 + n + k] for k in range(len(vehicle.tandems))]
@@ -316,7 +316,7 @@ def _attachments(q, v, vehicle: Vehicle, ops, trig=None):
     z = q[0]
     zd, thd = v[0], v[1]
     n = vehicle.n_wheels
-    trig = _trig(q, vehicle, ops) if trig is None else trig
+    trig = pitch_trig(q, vehicle, ops) if trig is None else trig
     s, c = trig[0]
     out = []
     for i, w in enumerate(vehicle.wheels):
@@ -342,7 +342,7 @@ def suspension_deflections(q, v, vehicle: Vehicle, ops=JaxOps(), arrays=None):
     n = vehicle.n_wheels
     if isinstance(ops, JaxOps) and ops.wheel_arrays:
         arrays = wheel_arrays(vehicle) if arrays is None else arrays
-        h, hd = _attachment_arrays(q, v, vehicle, _trig(q, vehicle, ops), arrays)
+        h, hd = _attachment_arrays(q, v, vehicle, pitch_trig(q, vehicle, ops), arrays)
         return _wheels_of(q, n) - h, _wheels_of(v, n) - hd
     att = _attachments(q, v, vehicle, ops)
     d = [q[2 + i] - att[i][0] for i in range(n)]
@@ -357,7 +357,7 @@ def generalized_forces(q, v, road: RoadInput, vehicle: Vehicle, ref: StaticRefer
     ``arrays``: the vehicle's :func:`wheel_arrays`, when a caller that evaluates the
     forces many times (a solver loop) made them once; ``jax.numpy`` backend only.
     """
-    return _forces(q, v, road, vehicle, ref, ops, _trig(q, vehicle, ops), arrays)
+    return forces_given_trig(q, v, road, vehicle, ref, ops, pitch_trig(q, vehicle, ops), arrays)
 
 
 def _wheel_force(w, d, dd, td, tdd, ops):
@@ -376,8 +376,8 @@ def _wheel_force(w, d, dd, td, tdd, ops):
     return f, ops.ramp(t_force, "force")
 
 
-def _forces(q, v, road, vehicle, ref, ops, trig, arrays=None):
-    """:func:`generalized_forces` given the pitch angles' ``(sin, cos)`` (see ``_trig``).
+def forces_given_trig(q, v, road, vehicle, ref, ops, trig, arrays=None):
+    """:func:`generalized_forces` given the pitch angles' ``(sin, cos)`` (see ``pitch_trig``).
 
     The same equations in two layouts: wheel by wheel (the CasADi reference, the NumPy
     baseline: scalar backends), and over arrays of wheels for ``jax.numpy``
@@ -443,7 +443,7 @@ def _wheels_of(x, n: int):
 
 
 def _forces_over_wheels(q, v, road, vehicle, ref, ops, trig, arrays):
-    """:func:`_forces` with every per-wheel quantity an ``(N,)`` array.
+    """:func:`forces_given_trig` with every per-wheel quantity an ``(N,)`` array.
 
     The wheels are evaluated by one ``jax.vmap`` of :func:`_wheel_force` per group of
     wheels with the same structure (curves padded to a common knot count with zero
@@ -623,7 +623,7 @@ def wheel_groups(wheels, xp=jnp) -> list[tuple[list[int], object]]:
 
 
 def _uniform_wheels(wheels, xp=jnp):
-    """The wheels with every curve in ramp-sum form (:class:`ridejax.curves._Prepared`),
+    """The wheels with every curve in ramp-sum form (:class:`ridejax.curves.PreparedCurve`),
     each kind of curve padded to the largest knot count of its kind on the vehicle."""
     kinds = ("spring", "damper", "tire_spring", "tire_damper")
 
@@ -684,10 +684,10 @@ def point_acceleration(theta, theta_dot, z_ddot, theta_ddot, x, y):
         x, y: the point, ft (forward, up).
     """
     s, c = sincos(theta)
-    return _point_acceleration(s, c, theta_dot, z_ddot, theta_ddot, x, y)
+    return point_acceleration_given_trig(s, c, theta_dot, z_ddot, theta_ddot, x, y)
 
 
-def _point_acceleration(s, c, theta_dot, z_ddot, theta_ddot, x, y):
+def point_acceleration_given_trig(s, c, theta_dot, z_ddot, theta_ddot, x, y):
     """:func:`point_acceleration` given ``s, c`` = sin, cos of the pitch."""
     return (z_ddot + x * (c * theta_ddot - s * theta_dot**2)
             - y * (s * theta_ddot + c * theta_dot**2))

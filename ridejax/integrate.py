@@ -45,19 +45,19 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from ._aot import kept
-from .curves import PiecewiseLinear, _prepared
+from .curves import PiecewiseLinear, as_prepared
 from .dynamics import (
     EXACT,
     JaxOps,
     RoadInput,
     Smoothing,
     StaticReference,
-    _forces,
-    _point_acceleration,
-    _trig,
+    WheelArrays,
+    forces_given_trig,
     masses,
     n_dof,
-    WheelArrays,
+    pitch_trig,
+    point_acceleration_given_trig,
     unstack,
     wheel_arrays,
 )
@@ -248,7 +248,7 @@ def simulate(
     """
     if save not in ("all", "driver"):
         raise ValueError(f"save must be 'all' or 'driver', not {save!r}")
-    if _concrete((vehicle, road, speed)):
+    if is_concrete((vehicle, road, speed)):
         return _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save)
     return simulate_run(vehicle, road, speed, dt, n_steps, smoothing, save, checkpoint,
                         unroll)
@@ -259,7 +259,7 @@ def simulate_run(vehicle, road, speed, dt, n_steps, smoothing, save="all", check
     """:func:`simulate` under a trace, with the static solve's ``(q, residual)`` given as
     data when the caller has it (:func:`ridejax.equilibrium.solve_static`; no gradient
     flows through it).  For the package's kernels (sweeps)."""
-    run = _setup(vehicle, road, speed, dt, smoothing, n_steps, static=static)
+    run = setup_run(vehicle, road, speed, dt, smoothing, n_steps, static=static)
     if checkpoint == "adjoint":
         from .adjoint import adjoint_samples, supported
 
@@ -365,7 +365,7 @@ height changes), so that courses of similar size share one compiled kernel: the
 bridged table's length depends on the profile, not only on its point count."""
 
 
-def _bucketed(road: Road) -> Road:
+def bucketed_road(road: Road) -> Road:
     """``road`` with both tables extended level to a multiple of :data:`TABLE_BUCKET`.
 
     Past its last point a profile is level anyway (``_Profile.at``: the last height, no
@@ -380,7 +380,7 @@ def _bucketed(road: Road) -> Road:
     return Road(wheels=pad(road.wheels), ground=pad(road.ground), length=road.length)
 
 
-def _concrete(tree) -> bool:
+def is_concrete(tree) -> bool:
     """True when no leaf is being traced (an eager call, not under jit/vmap/grad)."""
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(tree))
 
@@ -391,7 +391,7 @@ BLOCK_STEPS = 4096
 
 @kept(once=True)
 def _start(vehicle: Vehicle, road: Road, speed, dt: float, smoothing: Smoothing, static):
-    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    run = setup_run(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
     return run.carry, run.static
 
 
@@ -400,8 +400,8 @@ def _block(vehicle: Vehicle, arrays: WheelArrays, road: Road, speed, static, car
            dt: float, smoothing: Smoothing, save: str):
     # ``arrays``: the vehicle's wheels stacked on the host (the program reads no wheel's
     # own leaves: it does not grow with the wheel count).
-    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
-                 layout="wheel_arrays", arrays=arrays)
+    run = setup_run(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
+                    layout="wheel_arrays", arrays=arrays)
     carry, _, out = run_block(run, carry, k0, BLOCK_STEPS, save)
     return carry, out
 
@@ -420,7 +420,7 @@ def _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save) -> Traje
     veh = physics_only(vehicle)
     speed = jnp.asarray(speed, dtype=float)
     n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
-    road = _bucketed(road)
+    road = bucketed_road(road)
     carry, static = _start(veh, road, speed, float(dt), smoothing, solve_static(veh, smoothing))
     arrays = wheel_arrays(veh)
     parts = []
@@ -446,7 +446,7 @@ def _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save) -> Traje
 
 
 class _Run(NamedTuple):
-    """A run made ready for the time loop (see :func:`_setup`)."""
+    """A run made ready for the time loop (see :func:`setup_run`)."""
 
     carry: tuple
     step: Callable
@@ -468,9 +468,9 @@ class _Run(NamedTuple):
         return _sample_out(sample, save)
 
 
-def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
-           n_steps: int | None, *, size: bool = True, static=None,
-           layout: str = "per_dof", arrays: WheelArrays | None = None) -> _Run:
+def setup_run(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: Smoothing,
+              n_steps: int | None, *, size: bool = True, static=None,
+              layout: str = "per_dof", arrays: WheelArrays | None = None) -> _Run:
     """The initial carry and the RK4 step of one run, shared by every time loop.
 
     ``step(carry, k)`` advances from ``t_k = k dt`` to ``t_{k+1}`` and returns the new
@@ -529,7 +529,7 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
         pveh = vehicle
     else:
         # Curve constants (segment slopes, knots as scalars) computed once, outside the loop.
-        pveh = jax.tree.map(lambda c: _prepared(c) if isinstance(c, PiecewiseLinear) else c,
+        pveh = jax.tree.map(lambda c: as_prepared(c) if isinstance(c, PiecewiseLinear) else c,
                             vehicle, is_leaf=lambda c: isinstance(c, PiecewiseLinear))
         arrays = wheel_arrays(pveh) if ops.wheel_arrays else None
     inv_m = 1.0 / masses(vehicle, arrays)
@@ -539,8 +539,8 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
         # The same RK4 step as make_step's, on (ndof,) arrays: every update is one
         # array operation whatever the wheel count (elementwise, the same arithmetic).
         def accel(q, v, r, trig=None):
-            trig = _trig(q, pveh, ops) if trig is None else trig
-            return _forces(q, v, r, pveh, ref, ops, trig, arrays) * inv_m
+            trig = pitch_trig(q, pveh, ops) if trig is None else trig
+            return forces_given_trig(q, v, r, pveh, ref, ops, trig, arrays) * inv_m
 
         def stage(q, v):
             qv = jax.lax.optimization_barrier(jnp.concatenate([q, v]))  # JaxOps.group
@@ -550,7 +550,7 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
             q, v, r0 = carry
             rm = _road_at(vehicle, wheels, ground, speed, 2 * k + 1, dt, zeros, wheel_x)
             r1 = _road_at(vehicle, wheels, ground, speed, 2 * k + 2, dt, zeros, wheel_x)
-            trig0 = _trig(q, pveh, ops)
+            trig0 = pitch_trig(q, pveh, ops)
             a0 = accel(q, v, r0, trig0)
             q2, v2 = stage(q + 0.5 * dt * v, v + 0.5 * dt * a0)
             a2 = accel(q2, v2, rm)
@@ -560,7 +560,7 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
             a4 = accel(q4, v4, r1)
             q_next = q + (dt / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
             v_next = v + (dt / 6.0) * (a0 + 2.0 * a2 + 2.0 * a3 + a4)
-            driver = _point_acceleration(*trig0[0], v[1], a0[0], a0[1], xd, yd)
+            driver = point_acceleration_given_trig(*trig0[0], v[1], a0[0], a0[1], xd, yd)
             return (q_next, v_next, r1), (q, v, a0, driver, r0)
 
         return step
@@ -570,8 +570,8 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
         # ridejax.adjoint rebuilds it from its own curve inputs).  ``stages=True``
         # also returns the stage states and the roads each stage saw.
         def accel(q, v, r, trig=None):
-            trig = _trig(q, pveh, ops) if trig is None else trig
-            return unstack(_forces(q, v, r, pveh, ref, ops, trig, arrays) * inv_m)
+            trig = pitch_trig(q, pveh, ops) if trig is None else trig
+            return unstack(forces_given_trig(q, v, r, pveh, ref, ops, trig, arrays) * inv_m)
 
         def axpy(y, x, h):
             return tuple(yi + h * xi for yi, xi in zip(y, x, strict=True))
@@ -594,7 +594,7 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
             q, v, r0 = carry
             rm = _road_at(vehicle, wheels, ground, speed, 2 * k + 1, dt, zeros)
             r1 = _road_at(vehicle, wheels, ground, speed, 2 * k + 2, dt, zeros)
-            trig0 = _trig(q, pveh, ops)  # shared with the driver's acceleration
+            trig0 = pitch_trig(q, pveh, ops)  # shared with the driver's acceleration
             a0 = accel(q, v, r0, trig0)
             q2, v2 = stage(axpy(q, v, 0.5 * dt), axpy(v, a0, 0.5 * dt))
             a2 = accel(q2, v2, rm)
@@ -603,7 +603,7 @@ def _setup(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothing: 
             q4, v4 = stage(axpy(q, v3, dt), axpy(v, a3, dt))
             a4 = accel(q4, v4, r1)
             q_next, v_next = rk4_sum(q, v, v2, v3, v4), rk4_sum(v, a0, a2, a3, a4)
-            driver = _point_acceleration(*trig0[0], v[1], a0[0], a0[1], xd, yd)
+            driver = point_acceleration_given_trig(*trig0[0], v[1], a0[0], a0[1], xd, yd)
             if stages:
                 return ((q_next, v_next, r1), (q, v, a0, driver, r0),
                         ((q, v, r0), (q2, v2, rm), (q3, v3, rm), (q4, v4, r1)))

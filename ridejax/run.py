@@ -32,10 +32,10 @@ from .integrate import (
     VALID_TOL_S,
     Road,
     Trajectory,
-    _bucketed,
-    _setup,
+    bucketed_road,
     make_road,
     run_block,
+    setup_run,
     steps_for,
 )
 from .streaming import RideAccumulator
@@ -47,7 +47,7 @@ __all__ = ["RideResult", "ride", "record_items", "save_record", "load_record"]
 
 @kept(once=True)
 def _start(vehicle: Vehicle, road: Road, speed, static, dt: float, smoothing: Smoothing):
-    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
+    run = setup_run(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
     return run.carry, run.static, RideAccumulator.of(run, dt).init()
 
 
@@ -57,8 +57,8 @@ def _block(vehicle: Vehicle, road: Road, speed, static, carry, acc, k0, dt: floa
     """``BLOCK_STEPS`` RK4 steps from step ``k0`` (a runtime value): the carry, the ride
     metrics accumulated so far (:class:`~ridejax.streaming.RideAccumulator`) and the
     samples.  ``arrays``: the vehicle's wheels stacked on the host (``wheel_arrays``)."""
-    run = _setup(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
-                 layout="wheel_arrays", arrays=arrays)
+    run = setup_run(vehicle, road, speed, dt, smoothing, None, size=False, static=static,
+                    layout="wheel_arrays", arrays=arrays)
     meter = RideAccumulator.of(run, dt)
     carry, acc, out = run_block(run, carry, k0, BLOCK_STEPS, fold=meter.update, state=acc)
     return carry, acc, out, meter.finish(acc)
@@ -76,7 +76,7 @@ def _run_blocks(vehicle: Vehicle, road: Road, speed: float, n: int, dt: float,
     """
     veh = physics_only(vehicle)
     speed = jnp.asarray(speed, dtype=float)
-    road = _bucketed(road)
+    road = bucketed_road(road)
     if static is not None:
         static = tuple(jnp.asarray(x, dtype=float) for x in static)
     carry, static, acc = _start(veh, road, speed, static, dt, smoothing)

@@ -37,10 +37,10 @@ from .integrate import (
     DEFAULT_DT,
     VALID_TOL_S,
     Road,
-    _bucketed,
-    _concrete,
-    _setup,
+    bucketed_road,
+    is_concrete,
     make_road,
+    setup_run,
     steps_for,
 )
 from .metrics import (
@@ -54,7 +54,7 @@ from .metrics import (
 )
 from .terrain import Terrain
 from .units import G
-from .validate import OK, _sample_code
+from .validate import OK, sample_code
 from .vehicle import Vehicle, physics_only
 
 __all__ = ["simulate_metrics", "RideAccumulator"]
@@ -126,8 +126,8 @@ class RideAccumulator(NamedTuple):
         x = tuple(jnp.where(first, 0.0, xi) for xi in x)  # the filter starts from rest
         y = foh_output(self.power, x, u)
         lp_state, y_lp = sos_step(self.sections, acc.lowpass_state, u)
-        code = jnp.where(valid, _sample_code(jnp.stack(q), jnp.stack(v), jnp.stack(a),
-                                             r.height, driver), OK)
+        code = jnp.where(valid, sample_code(jnp.stack(q), jnp.stack(v), jnp.stack(a),
+                                            r.height, driver), OK)
         new_bad = (acc.first_bad < 0) & (code != OK)
         return _Accumulators(
             power_state=x,
@@ -190,14 +190,14 @@ def simulate_metrics(
         checked on every degree of freedom as :func:`ridejax.validate.run_status` does.
     """
     dt = float(dt)
-    if _concrete((vehicle, road, speed, n_steps)):
+    if is_concrete((vehicle, road, speed, n_steps)):
         # An eager call: one compiled kernel per vehicle structure and table size, the
         # step count a runtime value (a second call at another speed compiles nothing).
         if isinstance(road, Terrain):
             road = make_road(vehicle, road)
         n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
         veh = physics_only(vehicle)
-        return _eager(veh, _bucketed(road), jnp.asarray(speed, dtype=float),
+        return _eager(veh, bucketed_road(road), jnp.asarray(speed, dtype=float),
                       jnp.asarray(n, jnp.int32), dt, smoothing, float(lowpass_hz),
                       solve_static(veh, smoothing))
     return metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint, lowpass_hz)
@@ -209,10 +209,10 @@ def metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint=False,
     given as data when the caller has it (:func:`ridejax.equilibrium.solve_static`: the
     compiled kernel then holds no static search; no gradient flows through it).  For the
     package's eager kernels and sweeps (``layout`` as in
-    :func:`ridejax.integrate._setup`)."""
+    :func:`ridejax.integrate.setup_run`)."""
     dynamic = n_steps is not None and not isinstance(n_steps, int | np.integer)
-    run = _setup(vehicle, road, speed, dt, smoothing, None if dynamic else n_steps,
-                 size=not dynamic, static=static, layout=layout)
+    run = setup_run(vehicle, road, speed, dt, smoothing, None if dynamic else n_steps,
+                    size=not dynamic, static=static, layout=layout)
     meter = RideAccumulator.of(run, dt, lowpass_hz)
 
     def body(k, carry):

@@ -67,7 +67,7 @@ from .integrate import (
     LEAD_FT,
     Road,
     Trajectory,
-    _concrete,
+    is_concrete,
     make_road,
     simulate_run,
     steps_for,
@@ -243,7 +243,7 @@ def _static_of(vehicle, smoothing, repl):
 
     Solved on the vehicle as given, not on its copy replicated over the mesh: a sharded
     input makes another program, while this one is the validation's, already compiled."""
-    if not _concrete(vehicle):
+    if not is_concrete(vehicle):
         return None
     static = solve_static(vehicle, smoothing)
     if any(isinstance(x, jax.core.Tracer) for x in static):  # inside a caller's trace

@@ -912,11 +912,11 @@ def _bad_samples(traj: Trajectory):
         code = jnp.where(~jnp.isfinite(drv), NONFINITE,
                          jnp.where(jnp.abs(drv) > MAX_ACCEL_G * G, ACCELERATION, OK))
         return jnp.where(traj.valid, code, OK)
-    code = jax.vmap(_sample_code)(traj.q, traj.v, traj.a, traj.road, drv)
+    code = jax.vmap(sample_code)(traj.q, traj.v, traj.a, traj.road, drv)
     return jnp.where(traj.valid, code, OK)
 
 
-def _sample_code(q, v, a, road, driver):
+def sample_code(q, v, a, road, driver):
     """The reason code of one sample (0 = fine): ``q, v, a`` ``(ndof,)``, ``road`` ``(N,)``.
 
     Shared by the offline check and the in-loop one (:mod:`ridejax.streaming`).

@@ -156,19 +156,6 @@ def test_readme_layout_names_every_module():
 
 
 PENDING_PRIVATE: dict[tuple[str, str], str] = {
-    ("ridejax.adjoint", "ridejax.curves._Prepared"): "curves.py is another part's",
-    ("ridejax.integrate", "ridejax.curves._prepared"): "curves.py is another part's",
-    ("ridejax.integrate", "ridejax.dynamics._forces"): "dynamics.py is another part's",
-    ("ridejax.integrate", "ridejax.dynamics._point_acceleration"):
-        "dynamics.py is another part's",
-    ("ridejax.integrate", "ridejax.dynamics._trig"): "dynamics.py is another part's",
-    ("ridejax.run", "ridejax.integrate._bucketed"): "integrate.py is another part's",
-    ("ridejax.run", "ridejax.integrate._setup"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.integrate._bucketed"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.integrate._concrete"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.integrate._setup"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.validate._sample_code"): "validate.py is another part's",
-    ("ridejax.sweep", "ridejax.integrate._concrete"): "integrate.py is another part's",
 }
 """Private names still imported across modules, until the part of issue 20 that may edit
 their owners gives them public names: ``(importer, owner.name): why``."""
