@@ -27,15 +27,6 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "ridejax"
 
 PENDING: dict[tuple[str, str], str] = {
-    ("ridejax._aot", "ridejax.xla_options"):
-        "_aot asks xla_options for quick_compile_options, and xla_options."
-        "use_compilation_cache sets _aot's folder (_aot.py is another part's)",
-    ("ridejax.adjoint", "ridejax.integrate"):
-        "adjoint takes integrate._sample_out, and integrate calls adjoint (integrate.py "
-        "is another part's)",
-    ("ridejax.terrain", "ridejax.catalog"):
-        "terrain.__getattr__ forwards catalog_dir to ridejax.catalog for bench_process "
-        "(bench_process.py is another part's); goes when it imports ridejax.catalog",
 }
 """Function-level imports left out of the second graph until the part of issue 20 that
 may edit their modules: ``(importer, imported): why``."""
@@ -165,20 +156,6 @@ def test_readme_layout_names_every_module():
 
 
 PENDING_PRIVATE: dict[tuple[str, str], str] = {
-    ("ridejax.adjoint", "ridejax.curves._Prepared"): "curves.py is another part's",
-    ("ridejax.adjoint", "ridejax.integrate._sample_out"): "integrate.py is another part's",
-    ("ridejax.integrate", "ridejax.curves._prepared"): "curves.py is another part's",
-    ("ridejax.integrate", "ridejax.dynamics._forces"): "dynamics.py is another part's",
-    ("ridejax.integrate", "ridejax.dynamics._point_acceleration"):
-        "dynamics.py is another part's",
-    ("ridejax.integrate", "ridejax.dynamics._trig"): "dynamics.py is another part's",
-    ("ridejax.run", "ridejax.integrate._bucketed"): "integrate.py is another part's",
-    ("ridejax.run", "ridejax.integrate._setup"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.integrate._bucketed"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.integrate._concrete"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.integrate._setup"): "integrate.py is another part's",
-    ("ridejax.streaming", "ridejax.validate._sample_code"): "validate.py is another part's",
-    ("ridejax.sweep", "ridejax.integrate._concrete"): "integrate.py is another part's",
 }
 """Private names still imported across modules, until the part of issue 20 that may edit
 their owners gives them public names: ``(importer, owner.name): why``."""
