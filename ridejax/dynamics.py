@@ -653,12 +653,15 @@ def vector_field(t, y, args):
     Args:
         t: time, s (unused: the road input carries the time dependence).
         y: ``(2 ndof,)`` positions then velocities.
-        args: ``(vehicle, road, ref, ops)`` with ``road`` a :class:`RoadInput` at ``t``.
+        args: ``(vehicle, road, ref, ops)`` with ``road`` a :class:`RoadInput` at ``t``,
+            optionally a fifth entry, the vehicle's :class:`WheelArrays` (as for
+            :func:`generalized_forces`: the wheels then read from them).
     """
-    vehicle, road, ref, ops = args
+    vehicle, road, ref, ops, *wheels = args
+    arrays = wheels[0] if wheels else None
     nd = y.shape[0] // 2
     q, v = y[:nd], y[nd:]
-    a = generalized_forces(q, v, road, vehicle, ref, ops) / masses(vehicle)
+    a = generalized_forces(q, v, road, vehicle, ref, ops, arrays) / masses(vehicle, arrays)
     return jnp.concatenate([v, a])
 
 

@@ -44,10 +44,9 @@ from .dynamics import (
     RoadInput,
     StaticReference,
     WheelArrays,
-    generalized_forces,
-    masses,
     n_dof,
     suspension_deflections,
+    vector_field,
     wheel_arrays,
 )
 from .equilibrium import solve_static
@@ -293,14 +292,7 @@ def _linearise(vehicle: Vehicle, arrays: WheelArrays, stiff: WheelArrays, q0):
     y0 = jnp.concatenate([q0, jnp.zeros(nd)])
 
     def jac(wheels, road):
-        # vector_field's arithmetic, with the wheels read from ``wheels``.
-        def field(y):
-            q, v = y[:nd], y[nd:]
-            a = (generalized_forces(q, v, road, vehicle, ref, ops, wheels)
-                 / masses(vehicle, wheels))
-            return jnp.concatenate([v, a])
-
-        return jax.jacfwd(field)(y0)
+        return jax.jacfwd(lambda y: vector_field(0.0, y, (vehicle, road, ref, ops, wheels)))(y0)
 
     level = RoadInput(jnp.zeros(nw), jnp.zeros(nw), zero)
     hit = RoadInput(jnp.zeros(nw), jnp.zeros(nw),
