@@ -420,7 +420,10 @@ def limit_speed_gradient(
         speed_step: relative half-width of the secant (default 0.2 %: wide enough to
             average the rate jumps, whose effect on a secant is below 1 % from 0.1 % to
             0.5 % of the speed on the test profiles, narrow enough that the secant's own
-            curvature error is ~1e-4).
+            curvature error is ~1e-4).  On short rough courses (60-80 ft) the secant
+            still moves by about 2 % (standard deviation) as its centre slides by up to
+            0.04 % of the speed, and ``dP/dp`` is no better taken as the mean over its
+            two ends than at ``v*``: see :mod:`ridejax.surface_gradient`.
         n_steps: samples (static); default a run at ``v* (1 - speed_step)``.  Give the
             ``n_steps`` of the :func:`solve_limit_speed` call to reuse its kernel.
 

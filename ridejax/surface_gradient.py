@@ -17,14 +17,37 @@ misses the road-table term of the speed derivative).  ``P`` is the absorbed powe
 continuous in the run length (:func:`ridejax.speed_limit.absorbed_power_continuous_w`)
 on the smoothed model (``DEFAULT_SMOOTHING``), the form whose derivatives exist; the
 surface itself is solved on the same smoothed model, so ``v*`` and its gradient belong
-to one model.  (The surface's root is that of the plain mean, which differs from the
-continuous form's by about one sample's share of the mean, a few 1e-4 mph; the
-derivative at a speed that close is the same to well below 1e-3 except at a kink of
-``P(v)``.)  The speed derivative is a secant because ``P(v)`` carries a fine staircase
-of jumps (wheels crossing road-table points at the sample times): its slope between
-jumps (1.9 W/mph over 1e-3 mph on a 60 ft course) is not its slope over a range of
-speeds (2.5 W/mph over 0.035 mph); ``dv*/dp`` is the derivative at the secant's scale,
-``v* (1 +/- speed_step)``, which is what a design change of a typical size sees.
+to one model.  (The surface's root is that of the plain mean; the two forms differ by
+less than one sample's share of the mean, ``P / n``, so the roots by up to
+``(P / n) / (dP/dv)``: a few 1e-4 mph on a course of 10^4 samples, but measured 3.5e-3
+mph on a 60 ft course at 11.4 mph and 1.4e-3 mph on an 80 ft one at 18.4 mph, 15 % and
+4 % of the secant's half-width.)  The speed derivative is a secant because ``P(v)``
+carries a fine staircase of jumps (wheels crossing road-table points at the sample
+times): its slope between jumps (1.9 W/mph over 1e-3 mph on a 60 ft course) is not its
+slope over a range of speeds (2.5 W/mph over 0.035 mph); ``dv*/dp`` is the derivative
+at the secant's scale, ``v* (1 +/- speed_step)``, which is what a design change of a
+typical size sees.
+
+On a short rough course that scale is itself blurred, so the rule carries a sampling
+spread of a few %.  Measured (2026-12-18) on the jeep by sliding the band's centre over
+``v* (1 +/- 4e-4)`` (9 centres): the secant moves with a standard deviation of 1.9 %
+(60 ft of 4 in RMS) and 2.4 % (80 ft of 3 in RMS), and ``dv*/dp`` of the front damper's
+compression force and the rear spring force by 1.9-2.8 %, and 4.7 % for the rear spring
+on the 80 ft course, whose ``dP/dp`` itself ranges over 0.78-1.12 of its value at
+``v*`` inside the band.  Taking ``dP/dp`` as the mean over the secant's two ends
+instead of at ``v*`` changes that little (4.7 % to 3.2 % for that spring, under 0.2
+points elsewhere): the secant's two samples of the staircase dominate.  Re-solved
+limits of perturbed vehicles carry the same kind of spread (their central difference
+moves by up to 7.5 % between steps of h/2, h and 2h on the 80 ft course), which bounds
+how closely the two can be made to agree there (``tests/test_surface_gradient.py``).
+There the rear spring's power is rough in the parameter too, at a fixed speed: its
+reverse-mode ``dP/dp`` at ``p + t h`` (``|t| <= 1``) ranges over 1.17-1.41e-3 W/lb, and
+at the lower re-solved speed the power the step ``+h`` adds is 11 % more than ``h dP/dp``
+there (at the upper 0.8 %; the damper's within 1.4 %).  Its ``dP/dp`` over the step also
+rises by 25 % across the band, which shifts the re-solved speeds' band up by 0.004 mph
+(12 % of its half-width) from the rule's, and the staircase's secant over the shifted
+band is 5.6 % lower: with ``dP/dp`` at ``v*`` 1.7 % above the power added per unit
+of step averaged over the two re-solved speeds, the course's -4 %.
 
 Courses whose power stays below the limit over the speed range are ``"not reached"``;
 those at the limit already at the lowest speed ``"reached below the lowest speed"``;

@@ -17,8 +17,13 @@ measure the same thing, so its step in each parameter is chosen to move the re-s
 speed by about that half-width (``h = 0.002 v* / |dv*/dp|``), and the re-solved speeds
 then span the same stretch of ``P(v)``.  What remains between the two: the O(h^2)
 curvature of ``v*(p)`` over that step, the secant's own curvature error (~1e-4), and
-``v*`` being the surface's root of the plain mean, a few 1e-4 mph from the continuous
-form's, which moves the derivative by less than 1e-3 away from a kink of ``P(v)``.
+the staircase itself: the rule's band is centred on the surface's root of the plain
+mean (3.5e-3 and 1.4e-3 mph from the continuous form's on these two courses), the
+re-solved speeds on the continuous form's, and each side samples the staircase at its
+own speeds.  On the 60 ft course that sampling spreads the rule by about 2 % (sliding
+its band's centre over ``v* (1 +/- 4e-4)``) and the differences by up to 2.6 % (steps
+of h/2 to 2h); on the 80 ft course by 2.8-4.7 % and up to 7.5 % (measured 2026-12-18,
+see :mod:`ridejax.surface_gradient`), more than the 2 % asked, hence its xfail.
 """
 
 from __future__ import annotations
@@ -81,11 +86,13 @@ def test_surface_gradient_statuses(surface):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("i", [0, pytest.param(1, marks=pytest.mark.xfail(
-    strict=False, reason="not met: on the 80 ft course P(v) is not smooth at the secant's "
-    "scale; measured -1.9e-2 (front damper compression force) and -4.0e-2 (rear spring "
-    "force) against the 2 % asked"))])
+    strict=False, reason="not met: on the 80 ft course P(v) and dP/dp are rough below the "
+    "secant's scale, so rule and re-solved differences each spread by several % (the "
+    "differences by up to 7.5 % between h/2, h and 2h); measured -1.9e-2 (front damper "
+    "compression force) and -4.0e-2 (rear spring force) against the 2 % asked; dP/dp "
+    "averaged over the secant's ends gives -1.6e-2 and -5.6e-2"))])
 def test_surface_gradient_matches_re_solved_limits_of_perturbed_vehicles(surface, i):
-    """Measured (2026-12-17): course 1 +-3.5e-4 and 9.1e-3; course 2 -1.9e-2, -4.0e-2."""
+    """Measured (2026-12-18): course 1 -3.5e-4 and +9.1e-3; course 2 -1.9e-2, -4.0e-2."""
     veh, courses, g = surface
     space = g.space
     p0 = np.asarray(space.vector(veh), float)
