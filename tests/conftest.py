@@ -53,6 +53,20 @@ if _PROBED not in os.environ:
 if os.environ[_PROBED] == "1":
     _add_xla_flag(_LEGACY)
 
+# The ``ridejax`` command keeps compiled programs in the user's cache folder by default
+# (``~/.cache/ridejax/jax``); the commands the tests start write into a folder of the
+# session's instead (made once, by the first process, and inherited), so a test run
+# neither fills the user's cache nor starts from what an earlier run left there.
+_SESSION_CACHE = "RIDEJAX_TEST_SESSION_CACHE"
+if _SESSION_CACHE not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    os.environ[_SESSION_CACHE] = os.environ["RIDEJAX_CACHE_DIR"] = tempfile.mkdtemp(
+        prefix="ridejax-test-cache-")
+    atexit.register(shutil.rmtree, os.environ[_SESSION_CACHE], ignore_errors=True)
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
 

@@ -1,9 +1,9 @@
 """Several processes on this machine give the numbers of one (ridejax.distributed).
 
 Each case starts N processes of the same command (``ridejax surface ... --distributed``
-through ``ridejax.cli.main``, then the gradient of the mean absorbed power of a batch
-sharded across the processes with respect to its speeds, through
-``ridejax.sweep.batched_metrics``) with a
+through ``ridejax.cli.main``; in the three-process case then also the gradient of the
+mean absorbed power of a batch sharded across the processes with respect to its speeds,
+through ``ridejax.sweep.batched_metrics``) with a
 coordinator on localhost at a free port, and compares process 0's outputs with the same
 worker run as one process holding as many CPU devices as the N processes hold together.
 Tolerance 1e-12 (relative, float64): each device runs the same per-device program on the
@@ -37,12 +37,12 @@ from helpers import journal_chunks
 from ridejax.cards import write_terrain
 from ridejax.roughness import random_profile
 
-# The worker: the surface command (metrics grid, refined 4 W speeds) and then, in the same
-# joined runtime, the gradient of the mean absorbed power of 6 runs sharded across the
-# processes with respect to their speeds (reverse mode through the sharded batch).
-# Process 0 writes grad.json; the command writes surface.json.
+# The worker: the surface command (metrics grid, refined 4 W speeds) and then, with
+# RIDEJAX_TEST_GRADIENT=1, in the same joined runtime, the gradient of the mean absorbed
+# power of 6 runs sharded across the processes with respect to their speeds (reverse mode
+# through the sharded batch).  Process 0 writes grad.json; the command writes surface.json.
 _WORKER = textwrap.dedent("""
-    import json, sys
+    import json, os, sys
     import jax
     jax.config.update("jax_enable_x64", True)
     import numpy as np
@@ -58,6 +58,9 @@ _WORKER = textwrap.dedent("""
                "--out", f"{out}/surface.json", *cluster])
     if rc:
         sys.exit(rc)
+    print("surface done", file=sys.stderr)
+    if os.environ.get("RIDEJAX_TEST_GRADIENT") != "1":
+        sys.exit(0)
     veh = ridejax.load_vehicle("m151a1")
     roads = prepare_roads(veh, [ridejax.load_terrain(t) for t in terrains])
     stacked = stack_roads(roads + roads)
@@ -86,8 +89,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _env(devices: int) -> dict:
+def _env(devices: int, gradient: bool = False) -> dict:
     env = dict(os.environ)
+    env["RIDEJAX_TEST_GRADIENT"] = "1" if gradient else "0"
     flags = " ".join(p for p in env.get("XLA_FLAGS", "").split()
                      if not p.startswith("--xla_force_host_platform_device_count"))
     env["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={devices}".strip()
@@ -147,34 +151,35 @@ def courses(tmp_path_factory):
     return ",".join(paths)
 
 
-def _single_and_many(tmp_path, courses, n_proc, dev_each):
+def _single_and_many(tmp_path, courses, n_proc, dev_each, gradient):
     """The worker as one process (n_proc * dev_each devices), then as n_proc processes
     (one after the other: all at once beside the other test worker held the suite's
-    memory peak); returns (single outputs, many outputs, per-process results)."""
+    memory peak); returns (single outputs, many outputs, per-process results); the
+    gradient's outputs are None unless ``gradient``."""
     one, many = tmp_path / "one", tmp_path / "many"
     one.mkdir()
     many.mkdir()
     port = _free_port()
     py = [sys.executable, "-c", _WORKER]
-    with _started([py + [str(one), courses]], _env(n_proc * dev_each), tmp_path) as ref:
+    with _started([py + [str(one), courses]], _env(n_proc * dev_each, gradient),
+                  tmp_path) as ref:
         (rc1, out1, err1), = _finish(ref, TIMEOUT_S)
     assert rc1 == 0, err1[-3000:]
     with _started([py + [str(many), courses, *_cluster(n_proc, i, port)]
-                   for i in range(n_proc)], _env(dev_each), tmp_path) as procs:
+                   for i in range(n_proc)], _env(dev_each, gradient), tmp_path) as procs:
         res = _finish(procs, TIMEOUT_S)
     for i, (rc, _, err) in enumerate(res):
         assert rc == 0, f"process {i}: {err[-3000:]}"
 
     def read(folder):
         return (json.loads((folder / "surface.json").read_text()),
-                json.loads((folder / "grad.json").read_text()))
+                json.loads((folder / "grad.json").read_text()) if gradient else None)
 
     return read(one), read(many), res, out1
 
 
 def _check_equal(single, multi, n_devices):
     (s1, g1), (s2, g2) = single, multi
-    assert g1["devices"] == g2["devices"] == n_devices
     r1, r2 = s1["terrains"]["rows"], s2["terrains"]["rows"]
     assert s2["terrains"]["devices"] == n_devices
     for metric in ("absorbed_power_w", "peak_g", "peak_g_30hz", "rms_g"):
@@ -186,6 +191,9 @@ def _check_equal(single, multi, n_devices):
     v2 = np.array([r["limit_speed_mph"] for r in r2], float)
     assert [r["limit_status"] for r in r1] == ["reached"] * 3  # refined, inside the grid
     np.testing.assert_allclose(v2, v1, rtol=1e-12, atol=0)
+    if g1 is None:
+        return
+    assert g1["devices"] == g2["devices"] == n_devices
     grad1, grad2 = np.asarray(g1["grad"], float), np.asarray(g2["grad"], float)
     assert grad1.shape == (6,) and np.all(grad1 != 0.0)
     np.testing.assert_allclose(g2["power"], g1["power"], rtol=1e-12, atol=0)
@@ -193,18 +201,20 @@ def _check_equal(single, multi, n_devices):
 
 
 def test_two_processes_equal_one(tmp_path, courses):
-    single, multi, res, out1 = _single_and_many(tmp_path, courses, 2, 1)
+    """The surface only: the sharded gradient is the three-process case's (slow), which
+    it would cost this one ~25 CPU-s of three more compiles to repeat."""
+    single, multi, res, out1 = _single_and_many(tmp_path, courses, 2, 1, gradient=False)
     _check_equal(single, multi, 2)
     # Process 0 prints the command's JSON (nothing else on stdout); process 1 nothing.
     (_, out0, _), (_, out_1, err_1) = res
     assert json.loads(out0)["vehicle"] == json.loads(out1)["vehicle"]
     assert out_1 == ""
-    assert "process 1: gradient done" in err_1  # its stderr lines carry its id
+    assert "process 1: surface done" in err_1  # its stderr lines carry its id
 
 
 @pytest.mark.slow
 def test_three_processes_two_devices_each_equal_one(tmp_path, courses):
-    single, multi, _, _ = _single_and_many(tmp_path, courses, 3, 2)
+    single, multi, _, _ = _single_and_many(tmp_path, courses, 3, 2, gradient=True)
     _check_equal(single, multi, 6)
 
 
