@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import atomic_write_text
-from .bcret import Asker, DialogueEnded, Reject
+from .asker import Asker, DialogueEnded, Reject
 from .errors import InputError
 
 __all__ = [
