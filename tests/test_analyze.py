@@ -449,7 +449,7 @@ def test_psd_block_has_one_rms_equal_to_numpy(real):
 
 
 def test_option_9_says_why():
-    from ridejax.analyze import MENU, _menu_option
+    from ridejax.analyze_menu import MENU, _menu_option
     from ridejax.bcret import Reject
 
     with pytest.raises(Reject) as e:
