@@ -104,6 +104,23 @@ DEFAULT_SMOOTHING = Smoothing(deflection=0.01 / 12.0, rate=0.05 / 12.0, force=1.
 Small enough that the smoothed model's metrics stay within a fraction of a percent of
 the exact ones on the Appendix I runs, large enough that the kinks are resolved by the
 default 1 ms step (a jounce-stop crossing at 1 ft/s spans the blend in ~1.4 steps).
+
+Faster crossings are not resolved, and then a metric is rough in a design parameter at
+a fixed speed: RK4's error across a blend crossed inside one step depends on where the
+crossing falls between the samples, so it repeats each time a design change moves the
+crossing by one step.  Measured (2026-12-18, issue 13) on the Appendix I jeep over an
+80 ft course of 3 in RMS at 18.44 mph, where the rear tire leaves and meets the ground
+14 times at 7-115 in/s (11 of the blends crossed in 0.17-0.68 of a step) and the rear
+spring hits its jounce stop at 45 in/s: the absorbed power along +-17.4 lb of the rear
+spring force at 10 in leaves 1.9e-4 W of quadratic-fit residual and its reverse-mode
+derivative spreads by 17 %.  The residual falls with the step, 1.9e-4, 5.1e-5,
+1.2e-5 W at 1, 0.5, 0.25 ms, and with the tires' contact blend: 3.8e-5 W at 4x the
+width on the tires alone (1.5e-4 W at 4x on the suspension springs alone; unchanged at
+4x the rate or force widths); 3.2e-5 W (spread 4.6 %) at 4x the deflection width,
+which moves the power by -1.4e-3 W (the limit speed by ~2e-3 mph).  The static
+equilibrium and the form of the power mean carry none of it.  Where a gradient must
+hold at the design-change scale on such a course, use
+``Smoothing(deflection=0.04 / 12, rate=0.05 / 12, force=1.0)`` or a shorter step.
 """
 
 

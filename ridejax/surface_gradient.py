@@ -43,7 +43,11 @@ how closely the two can be made to agree there (``tests/test_surface_gradient.py
 There the rear spring's power is rough in the parameter too, at a fixed speed: its
 reverse-mode ``dP/dp`` at ``p + t h`` (``|t| <= 1``) ranges over 1.17-1.41e-3 W/lb, and
 at the lower re-solved speed the power the step ``+h`` adds is 11 % more than ``h dP/dp``
-there (at the upper 0.8 %; the damper's within 1.4 %).  Its ``dP/dp`` over the step also
+there (at the upper 0.8 %; the damper's within 1.4 %).  That roughness is the time
+step's, not the gradient's: RK4 does not resolve the rear tire's contact blends (and
+less so the jounce stop's), crossed inside one 1 ms step; it falls 3.6x and 4.1x at
+each halving of the step, and 4.9x at 4x the tires' contact width (numbers at
+:data:`ridejax.dynamics.DEFAULT_SMOOTHING`).  Its ``dP/dp`` over the step also
 rises by 25 % across the band, which shifts the re-solved speeds' band up by 0.004 mph
 (12 % of its half-width) from the rule's, and the staircase's secant over the shifted
 band is 5.6 % lower: with ``dP/dp`` at ``v*`` 1.7 % above the power added per unit
