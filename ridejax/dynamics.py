@@ -555,20 +555,41 @@ def wheel_arrays(vehicle: Vehicle) -> WheelArrays:
         # the last few are kept, keyed by the vehicle's values (its structure and every
         # leaf's bytes: ~2 ms to read at 12 wheels a side).
         vehicle = jax.tree.map(np.asarray, vehicle)
-        leaves, tree = jax.tree.flatten(vehicle)
-        key = (tree, tuple((x.shape, x.dtype.str, x.tobytes()) for x in leaves))
-        hit = _HOST_ARRAYS.get(key)
-        if hit is None:
-            hit = _wheel_arrays(vehicle, np)
-            _HOST_ARRAYS[key] = hit
-            while len(_HOST_ARRAYS) > 8:
-                _HOST_ARRAYS.pop(next(iter(_HOST_ARRAYS)))
-        return hit
+        return host_cached(_HOST_ARRAYS, vehicle, lambda: _wheel_arrays(vehicle, np))
     return _wheel_arrays(vehicle, jnp)
 
 
 # The host WheelArrays last made (see wheel_arrays): NumPy arrays never written to.
 _HOST_ARRAYS: dict = {}
+
+_HOST_KEEP = 8
+"""How many host results :func:`host_cached` keeps per table (the last made)."""
+
+
+def host_key(tree) -> tuple:
+    """A dict key for a concrete pytree's values: its structure and every leaf's shape,
+    dtype and bytes (~2 ms to read at 12 wheels a side).  Two trees with equal keys
+    hold bitwise-equal leaves, so anything computed from one serves the other."""
+    leaves, structure = jax.tree.flatten(jax.tree.map(np.asarray, tree))
+    return structure, tuple((x.shape, x.dtype.str, x.tobytes()) for x in leaves)
+
+
+def host_cached(table: dict, tree, make):
+    """``make()``, kept in ``table`` under :func:`host_key` of ``tree`` (concrete).
+
+    For what eager callers build on the host from a vehicle, several times per call
+    (the stacked wheels, the validation's stiffest wheels): a second call with the same
+    values takes the first result (never written to) instead of building it again.
+    The last :data:`_HOST_KEEP` are kept, the oldest dropped first.
+    """
+    key = host_key(tree)
+    hit = table.get(key)
+    if hit is None:
+        hit = make()
+        table[key] = hit
+        while len(table) > _HOST_KEEP:
+            table.pop(next(iter(table)))
+    return hit
 
 
 def _wheel_arrays(vehicle: Vehicle, xp) -> WheelArrays:

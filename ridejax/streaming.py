@@ -31,7 +31,7 @@ import numpy as np
 from jaxtyping import Array
 
 from ._aot import kept
-from .dynamics import EXACT, Smoothing
+from .dynamics import EXACT, Smoothing, wheel_arrays
 from .equilibrium import solve_static
 from .integrate import (
     DEFAULT_DT,
@@ -197,22 +197,26 @@ def simulate_metrics(
             road = make_road(vehicle, road)
         n = steps_for(vehicle, road, speed, dt) if n_steps is None else int(n_steps)
         veh = physics_only(vehicle)
+        # The wheels stacked on the host and passed as data (as ridejax.run's blocks
+        # take them): the program has no per-wheel operation, so it does not grow with
+        # the wheel count (issue 12).
         return _eager(veh, bucketed_road(road), jnp.asarray(speed, dtype=float),
                       jnp.asarray(n, jnp.int32), dt, smoothing, float(lowpass_hz),
-                      solve_static(veh, smoothing))
+                      solve_static(veh, smoothing), wheel_arrays(veh))
     return metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint, lowpass_hz)
 
 
 def metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint=False,
-                lowpass_hz=30.0, static=None, layout="per_dof") -> dict:
+                lowpass_hz=30.0, static=None, layout="per_dof", arrays=None) -> dict:
     """:func:`simulate_metrics` under a trace, with the static solve's ``(q, residual)``
     given as data when the caller has it (:func:`ridejax.equilibrium.solve_static`: the
     compiled kernel then holds no static search; no gradient flows through it).  For the
-    package's eager kernels and sweeps (``layout`` as in
+    package's eager kernels and sweeps (``layout`` and ``arrays``, the vehicle's
+    :func:`~ridejax.dynamics.wheel_arrays` made on the host, as in
     :func:`ridejax.integrate.setup_run`)."""
     dynamic = n_steps is not None and not isinstance(n_steps, int | np.integer)
     run = setup_run(vehicle, road, speed, dt, smoothing, None if dynamic else n_steps,
-                    size=not dynamic, static=static, layout=layout)
+                    size=not dynamic, static=static, layout=layout, arrays=arrays)
     meter = RideAccumulator.of(run, dt, lowpass_hz)
 
     def body(k, carry):
@@ -231,6 +235,10 @@ def metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint=False,
 
 
 @kept
-def _eager(vehicle, road, speed, n_steps, dt, smoothing, lowpass_hz, static):
+def _eager(vehicle, road, speed, n_steps, dt, smoothing, lowpass_hz, static, arrays):
+    """The eager :func:`simulate_metrics`: ``n_steps`` a runtime value, ``static`` the
+    shared static solve's ``(q, residual)`` and ``arrays`` the vehicle's wheels stacked
+    on the host (:func:`~ridejax.dynamics.wheel_arrays`), all data: one program per
+    vehicle structure and table size, with no per-wheel operation."""
     return metrics_run(vehicle, road, speed, dt, n_steps, smoothing, False, lowpass_hz,
-                       static, layout="wheel_arrays")
+                       static, layout="wheel_arrays", arrays=arrays)

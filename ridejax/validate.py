@@ -44,6 +44,7 @@ from .dynamics import (
     RoadInput,
     StaticReference,
     WheelArrays,
+    host_cached,
     n_dof,
     suspension_deflections,
     vector_field,
@@ -301,11 +302,25 @@ def _linearise(vehicle: Vehicle, arrays: WheelArrays, stiff: WheelArrays, q0):
     return deflection, jac(arrays, level), jac(stiff, hit)
 
 
+def _stiffest_arrays(vehicle: Vehicle) -> WheelArrays:
+    """``wheel_arrays(_stiffest(vehicle))`` of a concrete vehicle, on the host.
+
+    Kept for the last few vehicles, keyed by their values
+    (:func:`ridejax.dynamics.host_cached`): building the stiffest curves costs ~5 ms
+    a wheel in Python (module constructions, ~50 ms at 12 wheels a side), and every
+    :func:`validate_vehicle` of the same vehicle asks for the same arrays."""
+    return host_cached(_STIFF_ARRAYS, vehicle, lambda: wheel_arrays(_stiffest(vehicle)))
+
+
+# The stiffest wheels last stacked (see _stiffest_arrays): NumPy arrays never written to.
+_STIFF_ARRAYS: dict = {}
+
+
 def _linearised(vehicle: Vehicle, q0):
     """:func:`_linearise` of a concrete vehicle at its static state ``q0`` (eager): the
     wheels, its own and the stiffest, stacked here on the host and passed as data."""
     bare = physics_only(vehicle)
-    return _linearise(bare, wheel_arrays(bare), wheel_arrays(_stiffest(bare)),
+    return _linearise(bare, wheel_arrays(bare), _stiffest_arrays(bare),
                       jnp.asarray(q0, dtype=float))
 
 

@@ -303,3 +303,90 @@ def test_one_shot_programs_do_not_grow_with_the_wheel_count(monkeypatch):
     for what, small, large in zip(("static solve", "linearisation"), *sizes.values(),
                                   strict=True):
         assert large <= 1.1 * small, (what, small, large)
+
+
+def _named_program_size(fn, name: str) -> int:
+    """Operations (nested included, as :func:`_program_size`) of the top-level jit named
+    ``name`` that ``fn`` (an eager entry point) calls."""
+    jaxpr = jax.make_jaxpr(fn)().jaxpr
+
+    def count(eqns) -> int:
+        n = 0
+        for eqn in eqns:
+            n += 1
+            for p in eqn.params.values():
+                for sub in p if isinstance(p, tuple | list) else (p,):
+                    sub = getattr(sub, "jaxpr", sub)
+                    if hasattr(sub, "eqns"):
+                        n += count(sub.eqns)
+        return n
+
+    sizes = [count([e]) for e in jaxpr.eqns if e.params.get("name") == name]
+    assert len(sizes) == 1, f"{name}: {len(sizes)} programs"
+    return sizes[0]
+
+
+def test_eager_simulate_metrics_program_does_not_grow_with_the_wheel_count(monkeypatch):
+    """The eager ``simulate_metrics`` takes the wheels stacked on the host (as
+    ``ride``'s blocks do): its program has the same operations for 12 wheels a side as
+    for 2 (measured 1 255 both; with the wheels stacked inside it, 1 426 -> 2 136)."""
+    from ridejax import _aot
+    from ridejax.bench_process import spread_wheels
+
+    monkeypatch.setattr(_aot, "_FOLDER", [None])  # the jitted programs, not exported ones
+    road = make_road(VEH, BUMPS)
+    sizes = {}
+    for n in (2, 12):
+        veh = VEH if n == 2 else spread_wheels(VEH, n)
+        # n_steps given: the eager sizing needs concrete values, make_jaxpr traces them.
+        sizes[n] = _named_program_size(
+            lambda v=veh: ridejax.simulate_metrics(v, road, 10 * MPH, n_steps=3000), "_eager")
+    assert sizes[12] <= 1.1 * sizes[2], sizes
+
+
+def test_eager_simulate_metrics_reuses_its_program_for_a_vehicle_of_the_same_structure():
+    """Another vehicle of the same structure (other values) compiles nothing, and its
+    metrics equal those of ``ride`` (another program: the blocks with every time
+    history, the same accumulators folded in) to rounding."""
+    import equinox as eqx
+
+    from ridejax.bench_process import spread_wheels
+
+    a = spread_wheels(VEH, 3)
+    b = eqx.tree_at(lambda v: v.sprung_weight, a, a.sprung_weight * 1.05)
+    ridejax.simulate_metrics(a, BUMPS, 10 * MPH)
+    got, n = _compiles(lambda: ridejax.simulate_metrics(b, BUMPS, 12 * MPH))
+    assert n == 0
+    want = ridejax.ride(b, BUMPS, 12.0)
+    for key in ("absorbed_power_w", "peak_g", "peak_g_30hz", "rms_g", "length_of_run_s"):
+        assert float(got[key]) == pytest.approx(getattr(want, key), rel=1e-12, abs=1e-15), key
+
+
+def test_a_second_validation_builds_no_stiffest_curves(monkeypatch):
+    """``validate_vehicle`` linearises the vehicle on its stiffest segments; those
+    wheels are built once per vehicle (values), so a second validation of the same
+    vehicle is cheap, and it finds what the first found, bitwise.  A vehicle with other
+    values builds its own."""
+    import equinox as eqx
+
+    from ridejax import validate
+    from ridejax.bench_process import spread_wheels
+
+    built = []
+    real = validate._stiffest
+    monkeypatch.setattr(validate, "_stiffest", lambda v: built.append(1) or real(v))
+    monkeypatch.setattr(validate, "_STIFF_ARRAYS", {})
+    veh = spread_wheels(VEH, 4)
+    first, second = (validate.validate_vehicle(veh) for _ in range(2))
+    assert len(built) == 1
+    for f, s in zip(first[:4], second[:4], strict=True):
+        np.testing.assert_array_equal(np.asarray(f), np.asarray(s))
+    assert first.modes == second.modes
+    # The stiffest mode against the same vehicle's, its values changed (another key).
+    tire = veh.wheels[0].tire_spring
+    stiffer = eqx.tree_at(lambda v: (v.wheels[0].tire_spring.slope_lo,
+                                     v.wheels[0].tire_spring.slope_hi), veh,
+                          (4.0 * tire.slope_lo, 4.0 * tire.slope_hi))
+    other = validate.validate_vehicle(stiffer)
+    assert len(built) == 2
+    assert other.modes[1].rate > first.modes[1].rate
