@@ -335,3 +335,40 @@ def from_card(
         raise InputError("segment ends that increase", field=field, value=e.tolist())
     ys = s[:-1] * xs + c[:-1]
     return PiecewiseLinear(xs, ys, s[0], s[-1], n_segments=n, last_end=e[-1])
+
+
+# -- exact curves on the host (NumPy; eager JAX dispatch is slow for scalars) --------------
+
+
+def host_slopes(c: PiecewiseLinear) -> np.ndarray:
+    """:attr:`PiecewiseLinear.segment_slopes` in NumPy."""
+    lo = np.asarray(c.slope_lo, float).reshape(1)
+    if c.n_segments == 1:
+        return lo
+    xs, ys = np.asarray(c.x, float), np.asarray(c.y, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inner = np.diff(ys) / np.diff(xs)
+    return np.concatenate([lo, inner, np.asarray(c.slope_hi, float).reshape(1)])
+
+
+def force_scale(c: PiecewiseLinear) -> float:
+    """Force scale of a curve (lb): its largest knot value or its slope over a unit."""
+    return max(1.0, float(np.max(np.abs(np.asarray(c.y, float)))),
+               float(np.max(np.abs(host_slopes(c)))))
+
+
+def host_value(c: PiecewiseLinear, u: float) -> float:
+    """The exact curve at ``u`` in NumPy (eager JAX dispatch is slow for scalars)."""
+    xs, ys, s = np.asarray(c.x, float), np.asarray(c.y, float), host_slopes(c)
+    f = ys[0] + s[0] * (u - xs[0])
+    if c.n_segments > 1:
+        f += float(np.sum(np.diff(s) * np.maximum(u - xs, 0.0)))
+    return float(f)
+
+
+def host_slope_at(c: PiecewiseLinear, u: float) -> float:
+    """The exact slope at ``u`` (the segment's; at a knot, the mean of both sides)."""
+    xs, s = np.asarray(c.x, float), host_slopes(c)
+    if c.n_segments == 1:
+        return float(s[0])
+    return float(s[0] + np.sum(np.diff(s) * np.where(u > xs, 1.0, np.where(u == xs, 0.5, 0.0))))

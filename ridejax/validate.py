@@ -23,41 +23,60 @@ which is pure JAX and vmaps over a batch of trajectories.
 analyzer's data check) call :func:`validate_vehicle`, :func:`validate_terrain` and
 :func:`choose_time_step` on their concrete inputs before batching, and
 :func:`run_status` inside or after their ``vmap``.
+
+The checks live in four modules, whose public names this one also holds:
+:mod:`ridejax.validate` itself (the vehicle, the time step, the run's size),
+:mod:`ridejax.linear_modes` (the linearised vehicle's fastest and unstable modes),
+:mod:`ridejax.terrain_checks` (:func:`validate_terrain`) and :mod:`ridejax.run_checks`
+(:func:`run_status`, :func:`check_run`, :func:`failures`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
 
-from ._aot import kept
-from .curves import PiecewiseLinear
-from .dynamics import (
-    EXACT,
-    JaxOps,
-    RoadInput,
-    StaticReference,
-    WheelArrays,
-    host_cached,
-    n_dof,
-    suspension_deflections,
-    vector_field,
-    wheel_arrays,
-)
+from .curves import PiecewiseLinear, force_scale, host_slope_at, host_slopes, host_value
+from .dynamics import n_dof
 from .equilibrium import solve_static
-from .errors import InputError, SimulationError, warn
-from .integrate import DEFAULT_DT, Trajectory
-from .terrain import Terrain
-from .units import INCH, G
-from .vehicle import Damper, Vehicle, physics_only
+from .errors import InputError, warn
+from .integrate import DEFAULT_DT
+from .linear_modes import ModeInfo, fastest_of, linearised, unstable_mode
+from .run_checks import (
+    ACCELERATION,
+    ANGLE,
+    DISPLACEMENT,
+    MAX_ACCEL_G,
+    MAX_DISPLACEMENT_FT,
+    NONFINITE,
+    OK,
+    RunStatus,
+    check_run,
+    describe_failure,
+    failures,
+    run_status,
+    sample_code,
+)
+from .terrain_checks import (
+    MAX_DROP_FT,
+    MAX_ELEVATION_FT,
+    MAX_ROAD_POINTS,
+    MAX_TERRAIN_FT,
+    validate_terrain,
+)
+from .units import INCH
+from .vehicle import Vehicle, physics_only
 
 __all__ = [
+    "OK",
+    "NONFINITE",
+    "ACCELERATION",
+    "DISPLACEMENT",
+    "ANGLE",
+    "sample_code",
     "STEP_MARGIN",
     "RK4_LIMIT",
     "MIN_DT",
@@ -95,15 +114,6 @@ MIN_DT = DEFAULT_DT / 128
 """Smallest step chosen automatically, s (7.8 us): a faster mode (above ~20 kHz) in a
 ride model is a data error (a unit slip in a mass or a rate), not physics."""
 
-MAX_ACCEL_G = 1000.0
-"""A run whose hull, wheel or driver acceleration exceeds this (g) has diverged."""
-
-MAX_DISPLACEMENT_FT = 100.0
-"""A run whose hull or wheel moves this far (ft) from the ground under it has diverged."""
-
-MAX_ELEVATION_FT = 1.0e4
-"""Terrain elevations beyond +-10 000 ft from the file's datum are refused."""
-
 MAX_EXTENT_FT = 100.0
 """Positions on the vehicle (wheels, driver, sprocket, hitch) and the wheel diameter
 beyond 100 ft from the CG are refused: no ground vehicle is that large."""
@@ -113,28 +123,8 @@ MAX_POINT_RATE = 1e10
 8e8 lb/in, far past any real one.  Above it the fastest mode is so fast that its
 eigenvector is rounding noise and would blame an innocent mass: the rate is named."""
 
-MAX_TERRAIN_FT = 1.0e6
-"""A terrain longer than this (ft, 190 miles) is refused: a DISINC or NTER slip."""
-
-MAX_ROAD_POINTS = 50_000_000
-"""A bridged profile of more points than this (400 MB) is refused (spacing vs DIAM)."""
-
-MAX_BRIDGE_PAIRS = 200_000_000
-"""Tire bridging compares each point of the bridged profile with every profile point under
-the wheel: more pairs than this (a DISINC of 1e-7 ft puts 3e7 points under a 32-in wheel;
-minutes, then gigabytes) is refused, naming DISINC."""
-
-MAX_DROP_FT = 10.0
-"""A terrain that falls more than this (ft) within a wheel radius is refused: a cliff."""
-
 MAX_RUN_BYTES = 2 * 1024**3
 """A run whose time histories would take more memory than this (2 GiB) is refused."""
-
-_Flag = Bool[Array, ""]
-_Index = Int[Array, ""]
-_Time = Float[Array, ""]
-
-_ANGLE_LIMIT = 0.5 * math.pi  # a pitch-plane model past 90 degrees means nothing
 
 
 # -- helpers ---------------------------------------------------------------------------
@@ -166,186 +156,6 @@ def _curves(vehicle: Vehicle):
         out.append((i, "tire_spring", f"wheel {i + 1} tire spring", w.tire_spring, False))
         out.append((i, "tire_damper", f"wheel {i + 1} tire damper", w.tire_damper, False))
     return out
-
-
-def _slopes(c: PiecewiseLinear) -> np.ndarray:
-    """:attr:`PiecewiseLinear.segment_slopes` in NumPy."""
-    lo = np.asarray(c.slope_lo, float).reshape(1)
-    if c.n_segments == 1:
-        return lo
-    xs, ys = np.asarray(c.x, float), np.asarray(c.y, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inner = np.diff(ys) / np.diff(xs)
-    return np.concatenate([lo, inner, np.asarray(c.slope_hi, float).reshape(1)])
-
-
-def _scale(c: PiecewiseLinear) -> float:
-    """Force scale of a curve (lb): its largest knot value or its slope over a unit."""
-    return max(1.0, float(np.max(np.abs(np.asarray(c.y, float)))),
-               float(np.max(np.abs(_slopes(c)))))
-
-
-def _value(c: PiecewiseLinear, u: float) -> float:
-    """The exact curve at ``u`` in NumPy (eager JAX dispatch is slow for scalars)."""
-    xs, ys, s = np.asarray(c.x, float), np.asarray(c.y, float), _slopes(c)
-    f = ys[0] + s[0] * (u - xs[0])
-    if c.n_segments > 1:
-        f += float(np.sum(np.diff(s) * np.maximum(u - xs, 0.0)))
-    return float(f)
-
-
-def _slope_at(c: PiecewiseLinear, u: float) -> float:
-    """The exact slope at ``u`` (the segment's; at a knot, the mean of both sides)."""
-    xs, s = np.asarray(c.x, float), _slopes(c)
-    if c.n_segments == 1:
-        return float(s[0])
-    return float(s[0] + np.sum(np.diff(s) * np.where(u > xs, 1.0, np.where(u == xs, 0.5, 0.0))))
-
-
-# -- the linearised vehicle ------------------------------------------------------------
-
-
-class ModeInfo(NamedTuple):
-    """The fastest mode of the linearised vehicle in one linearisation.
-
-    Attributes:
-        rate: ``|lambda|`` of the largest eigenvalue, 1/s.
-        freq_hz: ``rate / (2 pi)``, Hz (its natural frequency when lightly damped).
-        dof: the degree of freedom that dominates it (``"wheel 1"``, ``"body pitch"``).
-        case: ``"static"`` (the segments the vehicle rests on) or ``"stiffest"`` (the
-            stiffest segment of every curve, sprocket in contact).
-        field: the input field most likely responsible (``"MW(1)"``, ``"J"``, ...).
-        dt_max: largest step with ``rate * dt <= STEP_MARGIN``, s (inf if none).
-    """
-
-    rate: float
-    freq_hz: float
-    dof: str
-    case: str
-    field: str
-    dt_max: float
-
-
-def _masses(vehicle: Vehicle) -> np.ndarray:
-    """:func:`ridejax.dynamics.masses` in NumPy."""
-    m = [_f(vehicle.sprung_weight) / (2.0 * G), _f(vehicle.pitch_inertia) / 2.0]
-    m += [_f(w.weight) / G for w in vehicle.wheels]
-    m += [_f(t.inertia) for t in vehicle.tandems]
-    return np.asarray(m)
-
-
-def _dof_names(vehicle: Vehicle) -> list[tuple[str, str]]:
-    names = [("body heave", "WS"), ("body pitch", "J")]
-    names += [(f"wheel {i + 1}", f"MW({i + 1})") for i in range(vehicle.n_wheels)]
-    names += [(f"tandem {k + 1} beam", f"TNDJ({k + 1})") for k in range(len(vehicle.tandems))]
-    return names
-
-
-def _stiffest(vehicle: Vehicle) -> Vehicle:
-    """Every curve replaced by a line at its steepest segment; dampers two-way.
-
-    Eager, in NumPy (:func:`_slopes`: the same slopes as ``segment_slopes``), so that
-    its wheels go to :func:`_linearise` already stacked, as data.
-    """
-
-    def line(c: PiecewiseLinear) -> PiecewiseLinear:
-        return PiecewiseLinear(np.zeros(1), np.zeros(1), np.max(np.abs(_slopes(c))))
-
-    wheels = tuple(
-        dataclasses.replace(
-            w, spring=line(w.spring), tire_spring=line(w.tire_spring),
-            tire_damper=line(w.tire_damper),
-            damper=None if w.damper is None else Damper(line(w.damper.curve), True))
-        for w in vehicle.wheels
-    )
-    return dataclasses.replace(vehicle, wheels=wheels)
-
-
-@kept(once=True)
-def _linearise(vehicle: Vehicle, arrays: WheelArrays, stiff: WheelArrays, q0):
-    """Deflections at the static state ``q0`` and the Jacobians of the vector field.
-
-    The Jacobian ``d vector_field / d y`` at the static state (ground level at 0) is
-    taken twice: with the vehicle's own curves (the segments it rests on) and with every
-    curve replaced by its stiffest segment and the sprocket pressed 1e-3 ft into the
-    ground, which bounds the fastest mode a run can reach (a wheel on its jounce stop).
-
-    Args:
-        vehicle: the vehicle (its wheels' own leaves are not read).
-        arrays: its :func:`~ridejax.dynamics.wheel_arrays`; ``stiff``: those of
-            :func:`_stiffest` of it.  Made on the host and passed as data, so the
-            program is one set of array operations over the wheels, whatever their
-            number (issue 12: compile time flat in the wheel count).
-        q0: ``(ndof,)`` the static state, ft/rad.
-
-    Returns:
-        ``(deflection (N,) ft, jacobian (2 ndof, 2 ndof), stiffest jacobian)``.
-    """
-    ops = JaxOps(EXACT)
-    nd, nw = n_dof(vehicle), vehicle.n_wheels
-    zero = jnp.zeros(())
-    sp, hi = vehicle.sprocket, vehicle.hitch
-    ref = StaticReference(
-        sprocket=(q0[0] + sp.x * jnp.sin(q0[1])) if sp is not None else zero,
-        hitch=(q0[0] + hi.x * jnp.sin(q0[1])) if hi is not None else zero,
-        ground=zero,
-    )
-    y0 = jnp.concatenate([q0, jnp.zeros(nd)])
-
-    def jac(wheels, road):
-        return jax.jacfwd(lambda y: vector_field(0.0, y, (vehicle, road, ref, ops, wheels)))(y0)
-
-    level = RoadInput(jnp.zeros(nw), jnp.zeros(nw), zero)
-    hit = RoadInput(jnp.zeros(nw), jnp.zeros(nw),
-                    (sp.clearance + 1e-3) if sp is not None else zero)
-    deflection, _ = suspension_deflections(q0, jnp.zeros(nd), vehicle, ops, arrays)
-    return deflection, jac(arrays, level), jac(stiff, hit)
-
-
-def _stiffest_arrays(vehicle: Vehicle) -> WheelArrays:
-    """``wheel_arrays(_stiffest(vehicle))`` of a concrete vehicle, on the host.
-
-    Kept for the last few vehicles, keyed by their values
-    (:func:`ridejax.dynamics.host_cached`): building the stiffest curves costs ~5 ms
-    a wheel in Python (module constructions, ~50 ms at 12 wheels a side), and every
-    :func:`validate_vehicle` of the same vehicle asks for the same arrays."""
-    return host_cached(_STIFF_ARRAYS, vehicle, lambda: wheel_arrays(_stiffest(vehicle)))
-
-
-# The stiffest wheels last stacked (see _stiffest_arrays): NumPy arrays never written to.
-_STIFF_ARRAYS: dict = {}
-
-
-def _linearised(vehicle: Vehicle, q0):
-    """:func:`_linearise` of a concrete vehicle at its static state ``q0`` (eager): the
-    wheels, its own and the stiffest, stacked here on the host and passed as data."""
-    bare = physics_only(vehicle)
-    return _linearise(bare, wheel_arrays(bare), _stiffest_arrays(bare),
-                      jnp.asarray(q0, dtype=float))
-
-
-def _fastest(jac: np.ndarray, vehicle: Vehicle, case: str, margin: float) -> ModeInfo:
-    lam, vec = np.linalg.eig(jac)
-    k = int(np.argmax(np.abs(lam)))
-    rate = float(np.abs(lam[k]))
-    nd = jac.shape[0] // 2
-    # Kinetic-energy share of each dof: unit-consistent across heights and angles.
-    share = _masses(vehicle) * np.abs(vec[:nd, k]) ** 2
-    dof, field = _dof_names(vehicle)[int(np.argmax(share))]
-    dt_max = margin / rate if rate > 0 else math.inf
-    return ModeInfo(rate, rate / (2 * math.pi), dof, case, field, dt_max)
-
-
-def _unstable(jac: np.ndarray, vehicle: Vehicle):
-    """The fastest growing mode of the static linearisation, or None."""
-    lam, vec = np.linalg.eig(jac)
-    top = float(np.max(np.abs(lam))) if lam.size else 0.0
-    k = int(np.argmax(lam.real))
-    if lam.real[k] <= 1e-6 * top + 1e-9:
-        return None
-    nd = jac.shape[0] // 2
-    share = _masses(vehicle) * np.abs(vec[:nd, k]) ** 2
-    return float(lam.real[k]), _dof_names(vehicle)[int(np.argmax(share))]
 
 
 class VehicleCheck(NamedTuple):
@@ -533,7 +343,7 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
     weight = _f(v.sprung_weight) / 2 + sum(_f(w.weight) for w in v.wheels)
     if not (np.all(np.isfinite(q0)) and residual <= 1e-6 * weight):
         raise _no_static(v, x, residual, err)
-    defl, j_static, j_stiff = (np.asarray(a, float) for a in _linearised(v, q0))
+    defl, j_static, j_stiff = (np.asarray(a, float) for a in linearised(v, q0))
     tire_defl = -q0[2 : 2 + n]
     # The run starts from this state: it must be one the divergence check accepts.
     for i in range(n):
@@ -545,12 +355,12 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
                           "weights and this curve)", field)
     for i, w in enumerate(v.wheels):
         _check_static_spring(w.spring, f"wheel {i + 1} spring", float(defl[i]), err, note)
-    grow = _unstable(j_static, v)
+    grow = unstable_mode(j_static, v)
     if grow is not None:
         rate, (dof, field) = grow
         raise err(f"a stable static equilibrium: the {dof} mode grows at {rate:.3g} 1/s "
                   "(a falling spring or tire force at the static point?)", field)
-    modes = (_fastest(j_static, v, "static", margin), _fastest(j_stiff, v, "stiffest", margin))
+    modes = (fastest_of(j_static, v, "static", margin), fastest_of(j_stiff, v, "stiffest", margin))
     fastest = max(modes, key=lambda m: m.rate)
     return VehicleCheck(q0, residual, defl, tire_defl, modes, fastest, tuple(notes))
 
@@ -563,7 +373,7 @@ def _plain(v):
 
 def _check_curve(c: PiecewiseLinear, label: str, kind: str, one_way: bool, err, note) -> None:
     xs, ys = np.asarray(c.x, float), np.asarray(c.y, float)
-    s = _slopes(c)
+    s = host_slopes(c)
     if not (np.all(np.isfinite(xs)) and np.all(np.isfinite(ys)) and np.all(np.isfinite(s))):
         raise err("finite breakpoints and slopes", label)
     if xs.ndim != 1 or ys.shape != xs.shape:
@@ -575,15 +385,15 @@ def _check_curve(c: PiecewiseLinear, label: str, kind: str, one_way: bool, err, 
         k = int(np.flatnonzero(np.diff(xs) <= 0)[0])
         raise err(f"strictly increasing breakpoints (breakpoint {k + 2} at {xs[k + 1]:g} is "
                   f"not past breakpoint {k + 1} at {xs[k]:g})", label, xs.tolist())
-    tol = 1e-9 * _scale(c)
+    tol = 1e-9 * force_scale(c)
     s_end = float(s[-1])
     if kind == "tire_spring":
-        f0 = _value(c, 0.0)
+        f0 = host_value(c, 0.0)
         if abs(f0) > tol:
             raise err(f"zero force at zero tire deflection (it is {f0:g} lb): a tire cannot "
                       "push when it is off the ground", label, f0)
         for u in xs[xs > 0]:
-            fu = _value(c, float(u))
+            fu = host_value(c, float(u))
             if fu < -tol:
                 raise err(f"a tire force >= 0 at every deflection >= 0 (at {u / INCH:g} in "
                           f"it is {fu:g} lb)", label, fu)
@@ -591,12 +401,12 @@ def _check_curve(c: PiecewiseLinear, label: str, kind: str, one_way: bool, err, 
             raise err(f"a tire force >= 0 at every deflection >= 0 (the last slope "
                       f"{s_end:g} lb/ft drives it negative)", label, s_end)
     elif kind in ("damper", "tire_damper"):
-        f0 = _value(c, 0.0)
+        f0 = host_value(c, 0.0)
         if abs(f0) > tol:
             raise err(f"zero force at zero rate (it is {f0:g} lb): a damper cannot push at "
                       "rest", label, f0)
         for r in xs if not one_way else xs[xs >= 0]:
-            fr = _value(c, float(r))
+            fr = host_value(c, float(r))
             if fr * np.sign(r) < -tol:
                 raise err(f"a force that resists the motion at every rate (at {r / INCH:g} "
                           f"in/s it is {fr:g} lb): this damper would add energy", label, fr)
@@ -618,8 +428,8 @@ def _check_curve(c: PiecewiseLinear, label: str, kind: str, one_way: bool, err, 
 
 
 def _check_static_spring(c: PiecewiseLinear, label: str, d: float, err, note) -> None:
-    s = _slopes(c)
-    slope = _slope_at(c, d)
+    s = host_slopes(c)
+    slope = host_slope_at(c, d)
     if not slope > 0:
         raise err(f"a rising spring force at the static deflection ({d / INCH:.3g} in; the "
                   f"slope there is {slope:g} lb/ft): no stable static position", label)
@@ -637,11 +447,11 @@ def _check_static_spring(c: PiecewiseLinear, label: str, d: float, err, note) ->
 
 def _sup_jounce(c: PiecewiseLinear) -> float:
     """The largest force a curve reaches at deflections >= 0 (inf if it keeps rising)."""
-    s = _slopes(c)
+    s = host_slopes(c)
     if s[-1] > 0:
         return math.inf
     xs, ys = np.asarray(c.x, float), np.asarray(c.y, float)
-    vals = [_value(c, 0.0)] + [float(y) for u, y in zip(xs, ys, strict=True) if u >= 0]
+    vals = [host_value(c, 0.0)] + [float(y) for u, y in zip(xs, ys, strict=True) if u >= 0]
     return max(vals)
 
 
@@ -762,289 +572,3 @@ def check_run_size(n_steps: int, vehicle: Vehicle, *, what: str = "the run") -> 
             f"a run that fits in memory: {what} needs {n_steps:.3g} steps "
             f"({n_steps * per_step / 1024**3:.3g} GiB of time histories); check the terrain "
             "length (NTER x DISINC), the speed and dt", field="run length", value=n_steps)
-
-
-# -- terrain ---------------------------------------------------------------------------
-
-
-def validate_terrain(terrain: Terrain, *, vehicle: Vehicle | None = None,
-                     file: str | None = None) -> tuple[str, ...]:
-    """Check a terrain, and its fit to a vehicle; raise or warn naming the field.
-
-    Errors (:class:`~ridejax.errors.InputError`): fewer than 2 points (``NTER``); a
-    spacing that is not positive and finite, or a profile longer than
-    :data:`MAX_TERRAIN_FT` (``DISINC``); a non-finite elevation or one beyond
-    +-:data:`MAX_ELEVATION_FT` (``ATAB(k)``); with a vehicle, a bridged profile of more
-    than :data:`MAX_ROAD_POINTS` points (``DIAM``), a rise of more
-    than its wheel radius ``R`` within a horizontal distance ``R`` (``ATAB(k)``: a wall
-    a rolling rigid wheel cannot climb, its path would turn vertical and the tire input
-    be unbounded; a uniform grade trips it only past 45 degrees; with DIAM = 0, 1 ft
-    within 1 ft).  The Appendix IV obstacles pass for the jeep (ROUND12 rises 12 in
-    within the jeep's 16 in radius); a drop of more than :data:`MAX_DROP_FT` within
-    ``R`` (``ATAB(k)``: a cliff).
-
-    Warnings: with a vehicle, a profile shorter than its wheelbase.  Nothing is
-    changed: the profile is extended level at both ends, at its first and last
-    elevation, so the front wheel leaves it before the rear wheel reaches it; the run
-    still lasts ``(length + wheelbase + 4 ft) / speed``.
-
-    A point count that disagrees with NTER is the card reader's to find
-    (:func:`ridejax.cards.parse_terrain`).
-
-    Returns:
-        The messages of the warnings issued.
-    """
-    name = file or terrain.name or "terrain"
-    try:
-        z = np.asarray(terrain.elevation, dtype=float)
-        dx = float(terrain.spacing)
-    except Exception:
-        raise InputError("a concrete terrain (validate it outside jit and vmap)", file=file,
-                         field="terrain") from None
-    if z.ndim != 1:
-        raise InputError("one terrain profile, not a batch", file=file, field="terrain")
-    if z.size < 2:
-        raise InputError("at least 2 terrain points", file=file, field="NTER", value=z.size)
-    if not (math.isfinite(dx) and dx > 0):
-        raise InputError("a positive, finite spacing (ft)", file=file, field="DISINC", value=dx)
-    bad = ~np.isfinite(z) | (np.abs(np.where(np.isfinite(z), z, 0.0)) > MAX_ELEVATION_FT)
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise InputError(f"a finite elevation within +-{MAX_ELEVATION_FT:g} ft", file=file,
-                         field=f"ATAB({k + 1})", value=float(z[k]))
-    length = (z.size - 1) * dx
-    if length > MAX_TERRAIN_FT:
-        raise InputError(f"a profile at most {MAX_TERRAIN_FT:g} ft long: NTER x DISINC gives "
-                         f"{length:.3g} ft", file=file, field="DISINC", value=dx)
-    notes: list[str] = []
-    if vehicle is not None:
-        d = _f(vehicle.tire_diameter)
-        if d > 0:
-            points = (z.size - 1) * math.ceil(dx / min(dx, d / 32.0) - 1e-9) + 1
-            if points > MAX_ROAD_POINTS:
-                raise InputError(
-                    f"a wheel diameter the bridging can follow on this profile: at DISINC = "
-                    f"{dx:g} ft the bridged profile would have {points:.3g} points (limit "
-                    f"{MAX_ROAD_POINTS:.3g})", file=file, field="DIAM", value=d * 12.0)
-            under = math.ceil(d / dx) + 1
-            if under * points > MAX_BRIDGE_PAIRS:
-                raise InputError(
-                    f"a spacing the tire bridging can follow: at DISINC = {dx:g} ft, "
-                    f"{under:.3g} profile points lie under the {d * 12:g}-in wheel, "
-                    f"{under * points:.3g} comparisons (limit {MAX_BRIDGE_PAIRS:.3g})",
-                    file=file, field="DISINC", value=dx)
-        window = 0.5 * d if d > 0 else 1.0
-        k, rise = _max_rise(z, dx, window)
-        if rise > window:
-            what = f"the wheel radius ({window / INCH:g} in)" if d > 0 else "1 ft (DIAM = 0)"
-            raise InputError(
-                f"no rise of more than {what} within that horizontal distance: the profile "
-                f"rises {rise / INCH:.4g} in up to point {k + 1}, a wall the rolling rigid "
-                "wheel cannot climb (its path would turn vertical)", file=file,
-                field=f"ATAB({k + 1})", value=float(z[k]))
-        k, drop = _max_rise(-z, dx, window)
-        if drop > MAX_DROP_FT:
-            raise InputError(
-                f"no drop of more than {MAX_DROP_FT:g} ft within {window / INCH:g} in: the "
-                f"profile falls {drop:.4g} ft into point {k + 1}, a cliff (a crash, not a "
-                "ride)", file=file, field=f"ATAB({k + 1})", value=float(z[k]))
-        wheelbase = float(np.ptp(np.asarray(vehicle.wheel_x, float)))
-        if length < wheelbase:
-            text = (f"{name}: length {length:g} ft is shorter than the wheelbase "
-                    f"{wheelbase:g} ft; the profile is extended level at both ends (at its "
-                    "first and last elevation), so the wheels cross it one at a time")
-            notes.append(text)
-            warn(text)
-    return tuple(notes)
-
-
-def _max_rise(z: np.ndarray, dx: float, window: float) -> tuple[int, float]:
-    """The point ``k`` and the largest rise of the profile into it over ``window`` ft.
-
-    ``rise_k = z_k - min z(x)`` over ``x`` in ``[x_k - window, x_k]`` of the polygon
-    (extended level before the first point): the knots in the window, by a running
-    minimum built by doubling (O(n log w)), and the interpolated window start.
-    """
-    n = z.size
-    x = np.arange(n) * dx
-    low = np.interp(x - window, x, z)
-    w = min(n, int(math.floor(window / dx + 1e-9)) + 1)
-    run = z.copy()
-    span = 1
-    while span < w:
-        step = min(span, w - span)
-        run[step:] = np.minimum(run[step:], run[:-step])
-        span += step
-    rise = z - np.minimum(run, low)
-    k = int(np.argmax(rise))
-    return k, float(rise[k])
-
-
-# -- after the run ---------------------------------------------------------------------
-
-OK, NONFINITE, ACCELERATION, DISPLACEMENT, ANGLE = range(5)
-_REASONS = {
-    NONFINITE: "a non-finite value",
-    ACCELERATION: f"an acceleration beyond {MAX_ACCEL_G:g} g",
-    DISPLACEMENT: f"a displacement beyond {MAX_DISPLACEMENT_FT:g} ft from the ground",
-    ANGLE: "a pitch angle beyond 90 degrees",
-}
-
-
-class RunStatus(NamedTuple):
-    """Whether a run stayed sane, and where it first did not (vmap adds a batch axis).
-
-    Attributes:
-        ok: True when every valid sample is finite and within the limits.
-        first_bad_index: index of the first bad valid sample, -1 when ok.
-        first_bad_time_s: its time, s; ``inf`` when ok.
-        reason: 0 ok, 1 non-finite, 2 acceleration beyond :data:`MAX_ACCEL_G`,
-            3 displacement beyond :data:`MAX_DISPLACEMENT_FT`, 4 pitch beyond 90 deg.
-    """
-
-    ok: _Flag
-    first_bad_index: _Index
-    first_bad_time_s: _Time
-    reason: _Index
-
-
-def _bad_samples(traj: Trajectory):
-    """Per-sample reason code (0 = fine), ``(n,)``, for the checks of :class:`RunStatus`.
-
-    A lean trajectory (``simulate(..., save="driver")``) has only the driver's
-    acceleration: it is checked for finiteness and :data:`MAX_ACCEL_G`.
-    """
-    drv = traj.driver_accel
-    if traj.q is None:
-        code = jnp.where(~jnp.isfinite(drv), NONFINITE,
-                         jnp.where(jnp.abs(drv) > MAX_ACCEL_G * G, ACCELERATION, OK))
-        return jnp.where(traj.valid, code, OK)
-    code = jax.vmap(sample_code)(traj.q, traj.v, traj.a, traj.road, drv)
-    return jnp.where(traj.valid, code, OK)
-
-
-def sample_code(q, v, a, road, driver):
-    """The reason code of one sample (0 = fine): ``q, v, a`` ``(ndof,)``, ``road`` ``(N,)``.
-
-    Shared by the offline check and the in-loop one (:mod:`ridejax.streaming`).
-    """
-    nw = road.shape[-1]
-    heights = jnp.concatenate([q[:1], q[2 : 2 + nw]])
-    ground = jnp.concatenate([jnp.mean(road, keepdims=True), road])
-    angles = jnp.concatenate([q[1:2], q[2 + nw :]])
-    lin_acc = jnp.concatenate([a[:1], a[2 : 2 + nw], jnp.reshape(driver, (1,))])
-    finite = (jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(v)) & jnp.all(jnp.isfinite(a))
-              & jnp.isfinite(driver))
-    acc_bad = jnp.any(jnp.abs(lin_acc) > MAX_ACCEL_G * G)
-    disp_bad = jnp.any(jnp.abs(heights - ground) > MAX_DISPLACEMENT_FT)
-    ang_bad = jnp.any(jnp.abs(angles) > _ANGLE_LIMIT)
-    return jnp.where(~finite, NONFINITE,
-                     jnp.where(acc_bad, ACCELERATION,
-                               jnp.where(disp_bad, DISPLACEMENT,
-                                         jnp.where(ang_bad, ANGLE, OK))))
-
-
-def run_status(traj: Trajectory) -> RunStatus:
-    """The :class:`RunStatus` of one trajectory.  Pure: jit and vmap compose.
-
-    Only valid samples count (a padded batch's tail is ignored).  For a batch,
-    ``jax.vmap(run_status)(trajectories)`` (or ``eqx.filter_vmap``) gives one status
-    per run; :func:`failures` lists the bad ones.
-    """
-    code = _bad_samples(traj)
-    bad = code != OK
-    any_bad = jnp.any(bad)
-    i = jnp.argmax(bad)
-    return RunStatus(
-        ok=~any_bad,
-        first_bad_index=jnp.where(any_bad, i, -1),
-        first_bad_time_s=jnp.where(any_bad, traj.ts[i], jnp.inf),
-        reason=jnp.where(any_bad, code[i], OK),
-    )
-
-
-def _quantity(traj: Trajectory, i: int, reason: int) -> tuple[str, float]:
-    """Name and value of the first quantity that made sample ``i`` bad (eager)."""
-    drv = float(np.asarray(traj.driver_accel[i]))
-    if traj.q is None:
-        return ("driver vertical acceleration" + (" (g)" if reason == ACCELERATION else ""),
-                drv / G if reason == ACCELERATION else drv)
-    q, a = np.asarray(traj.q[i]), np.asarray(traj.a[i])
-    v = np.asarray(traj.v[i])
-    road = np.asarray(traj.road[i])
-    nw = road.size
-    nd = q.size
-    names = ["CG height", "body pitch"] + [f"wheel {k + 1} height" for k in range(nw)]
-    names += [f"tandem {k + 1} pitch" for k in range(nd - 2 - nw)]
-    if reason == NONFINITE:
-        for label, arr in (("position", q), ("velocity", v), ("acceleration", a)):
-            bad = np.flatnonzero(~np.isfinite(arr))
-            if bad.size:
-                return f"{names[bad[0]]} {label}".replace("height ", ""), float(arr[bad[0]])
-        return "driver acceleration", drv
-    if reason == ACCELERATION:
-        idx = [0] + list(range(2, 2 + nw))
-        vals = [(names[j].replace(" height", "") + " vertical acceleration", a[j] / G)
-                for j in idx] + [("driver vertical acceleration", drv / G)]
-        label, val = max(vals, key=lambda t: abs(t[1]))
-        return label + " (g)", float(val)
-    if reason == DISPLACEMENT:
-        rel = [("CG height above the ground", q[0] - road.mean())]
-        rel += [(f"wheel {k + 1} height above the ground", q[2 + k] - road[k])
-                for k in range(nw)]
-        label, val = max(rel, key=lambda t: abs(t[1]))
-        return label + " (ft)", float(val)
-    ang = [(names[1], q[1])] + [(names[j], q[j]) for j in range(2 + nw, nd)]
-    label, val = max(ang, key=lambda t: abs(t[1]))
-    return label + " (rad)", float(val)
-
-
-def describe_failure(traj: Trajectory, status: RunStatus, *, run: int | None = None,
-                     label: str | None = None) -> str:
-    """One line saying which run went bad, when, and what (unbatched traj and status)."""
-    i, t = int(status.first_bad_index), float(status.first_bad_time_s)
-    reason = int(status.reason)
-    quantity, value = _quantity(traj, i, reason)
-    who = "the run" if run is None else f"run {run}"
-    if label:
-        who += f" ({label})"
-    return (f"{who} diverged at t = {t:.4g} s (sample {i}): {_REASONS[reason]}, "
-            f"{quantity} = {value:.4g}; its metrics would be meaningless (dt = {traj.dt:g} s: "
-            "try a smaller step, or check the vehicle and terrain)")
-
-
-def check_run(traj: Trajectory, *, run: int | None = None, label: str | None = None,
-              status: RunStatus | None = None) -> RunStatus:
-    """The status of one (unbatched) trajectory; raise if it diverged.
-
-    Raises:
-        SimulationError: naming the run, the time, the quantity and its value.
-    """
-    status = run_status(traj) if status is None else status
-    if not bool(status.ok):
-        i = int(status.first_bad_index)
-        quantity, value = _quantity(traj, i, int(status.reason))
-        raise SimulationError(describe_failure(traj, status, run=run, label=label), run=run,
-                              time_s=float(status.first_bad_time_s), quantity=quantity,
-                              value=value)
-    return status
-
-
-def failures(status: RunStatus, labels=None) -> list[tuple[int, float, str]]:
-    """The bad runs of a batched status: ``[(run index, time s, reason text), ...]``.
-
-    Args:
-        status: a :class:`RunStatus` with a leading batch axis (from ``vmap``); any
-            number of batch axes, flattened in C order.
-        labels: optional per-run labels (same flattened order) used in the reason text.
-    """
-    ok = np.asarray(status.ok).ravel()
-    times = np.asarray(status.first_bad_time_s).ravel()
-    reasons = np.asarray(status.reason).ravel()
-    out = []
-    for k in np.flatnonzero(~ok):
-        text = _REASONS.get(int(reasons[k]), "an unknown fault")
-        if labels is not None:
-            text = f"{labels[k]}: {text}"
-        out.append((int(k), float(times[k]), text))
-    return out

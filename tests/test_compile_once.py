@@ -291,7 +291,7 @@ def test_one_shot_programs_do_not_grow_with_the_wheel_count(monkeypatch):
     from ridejax.bench_process import spread_wheels
     from ridejax.dynamics import DEFAULT_SMOOTHING
     from ridejax.equilibrium import solve_static
-    from ridejax.validate import _linearised
+    from ridejax.linear_modes import linearised as _linearised
 
     monkeypatch.setattr(_aot, "_FOLDER", [None])  # the jitted programs, not exported ones
     sizes = {}
@@ -369,13 +369,13 @@ def test_a_second_validation_builds_no_stiffest_curves(monkeypatch):
     values builds its own."""
     import equinox as eqx
 
-    from ridejax import validate
+    from ridejax import linear_modes, validate
     from ridejax.bench_process import spread_wheels
 
     built = []
-    real = validate._stiffest
-    monkeypatch.setattr(validate, "_stiffest", lambda v: built.append(1) or real(v))
-    monkeypatch.setattr(validate, "_STIFF_ARRAYS", {})
+    real = linear_modes._stiffest
+    monkeypatch.setattr(linear_modes, "_stiffest", lambda v: built.append(1) or real(v))
+    monkeypatch.setattr(linear_modes, "_STIFF_ARRAYS", {})
     veh = spread_wheels(VEH, 4)
     first, second = (validate.validate_vehicle(veh) for _ in range(2))
     assert len(built) == 1

@@ -30,7 +30,7 @@ import pytest
 from helpers import JEEP_CT, JEEP_J, JEEP_KT, JEEP_WS, JEEP_WU, JEEP_X, TERRAINS, jeep
 
 import ridejax
-from ridejax import _io, cli, validate
+from ridejax import _io, cli, linear_modes, validate
 from ridejax.cards import (
     parse_terrain,
     parse_vehicle,
@@ -338,9 +338,9 @@ def test_unstable_and_unexplained_static_messages(veh):
     # with q'' = diag(4, -1, -1, -1) q: the heave mode grows at sqrt(4) = 2 /s.
     jac = np.block([[np.zeros((4, 4)), np.eye(4)], [np.diag([4.0, -1.0, -1.0, -1.0]),
                                                      np.zeros((4, 4))]])
-    rate, (dof, field) = validate._unstable(jac, veh)
+    rate, (dof, field) = linear_modes.unstable_mode(jac, veh)
     assert rate == pytest.approx(2.0) and (dof, field) == ("body heave", "WS")
-    assert validate._unstable(_hand_jacobian(1716.0, 166.0, JEEP_KT, JEEP_CT), veh) is None
+    assert linear_modes.unstable_mode(_hand_jacobian(1716.0, 166.0, JEEP_KT, JEEP_CT), veh) is None
 
     def err(expected, field, value=None):
         return InputError(expected, field=field)
