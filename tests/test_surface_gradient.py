@@ -41,7 +41,7 @@ from ridejax.commands.sensitivity import _parse_limit
 from ridejax.design import DesignSpace
 from ridejax.dynamics import DEFAULT_SMOOTHING
 from ridejax.errors import InputError
-from ridejax.integrate import make_road, steps_for
+from ridejax.integrate import DEFAULT_DT, make_road, steps_for
 from ridejax.roughness import random_profile
 from ridejax.speed_limit import NOT_REACHED, REACHED, solve_limit_speed
 from ridejax.surface_gradient import limit_speed_gradients
@@ -69,11 +69,27 @@ def _courses():
             random_profile(0.5, seed=5, n_points=61, name="SMOOTH")]
 
 
-@pytest.fixture(scope="module")
-def surface():
+FINE_DT = 2.5e-4
+"""A step, s, that resolves the contact events these runs cross within a 1 ms step (the
+rear tire leaving and meeting the ground, the rear jounce stop: see
+:data:`ridejax.dynamics.DEFAULT_SMOOTHING`): at 1 ms they make the power rough in the
+parameters below the check's scale; halving the step cut that roughness about 4x."""
+
+
+def _surface(dt=None):
     veh = ridejax.load_vehicle("m151a1")
     courses = _courses()
-    return veh, courses, limit_speed_gradients(veh, courses, np.arange(6.0, 31.0, 4.0))
+    return veh, courses, limit_speed_gradients(veh, courses, np.arange(6.0, 31.0, 4.0), dt=dt)
+
+
+@pytest.fixture(scope="module")
+def surface():
+    return _surface()
+
+
+@pytest.fixture(scope="module")
+def fine_surface():
+    return _surface(FINE_DT)
 
 
 @pytest.mark.slow
@@ -90,15 +106,31 @@ def test_surface_gradient_statuses(surface):
     "secant's scale, so rule and re-solved differences each spread by several % (the "
     "differences by up to 7.5 % between h/2, h and 2h); measured -1.9e-2 (front damper "
     "compression force) and -4.0e-2 (rear spring force) against the 2 % asked; dP/dp "
-    "averaged over the secant's ends gives -1.6e-2 and -5.6e-2"))])
+    "averaged over the secant's ends gives -1.6e-2 and -5.6e-2; the cause is the 1 ms step "
+    "(the same check at FINE_DT passes, below)"))])
 def test_surface_gradient_matches_re_solved_limits_of_perturbed_vehicles(surface, i):
     """Measured (2026-12-18): course 1 -3.5e-4 and +9.1e-3; course 2 -1.9e-2, -4.0e-2."""
+    _check_against_re_solved(surface, i, dt=None)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("i", [0, 1])
+def test_surface_gradient_at_a_step_that_resolves_the_contacts(fine_surface, i):
+    """The same check with both sides at ``FINE_DT``: the rule meets 2 % on both courses
+    (measured 2026-12-18: course 1 +2.1e-3 and -4.8e-5, course 2 -3.2e-3 and -7.3e-3;
+    at 0.5 ms course 2 passes and course 1's damper gives -2.6e-2), so what the 1 ms
+    case misses is the model's time discretisation, not the rule."""
+    _check_against_re_solved(fine_surface, i, dt=FINE_DT)
+
+
+def _check_against_re_solved(surface, i, dt):
     veh, courses, g = surface
     space = g.space
     p0 = np.asarray(space.vector(veh), float)
     typ = g.typical_change
     # One kernel for the course's re-solves: the same n_steps throughout.
-    n = steps_for(veh, make_road(veh, courses[i]), (g.speed_mph[i] - 1.0) * MPH)
+    step = DEFAULT_DT if dt is None else dt
+    n = steps_for(veh, make_road(veh, courses[i]), (g.speed_mph[i] - 1.0) * MPH, step)
     for name in ("wheel 1 damper force[3]", "wheel 2 spring force[2]"):
         j = space.names.index(name)
         h = 2e-3 * g.speed_mph[i] / abs(g.dv_dp[i, j])
@@ -108,7 +140,7 @@ def test_surface_gradient_matches_re_solved_limits_of_perturbed_vehicles(surface
             q[j] += sgn * h
             v.append(solve_limit_speed(space.apply(veh, jnp.asarray(q)), courses[i],
                                        g.speed_mph[i] - 1.0, g.speed_mph[i] + 1.0,
-                                       smoothing=DEFAULT_SMOOTHING, n_steps=n))
+                                       smoothing=DEFAULT_SMOOTHING, dt=step, n_steps=n))
         fd = (v[0] - v[1]) / (2 * h)
         print(f"{name}, course {i + 1}: {g.dv_dp[i, j]:.6e} vs {fd:.6e} mph/{space.units[j]}"
               f" ({g.dv_dp[i, j] / fd - 1:+.2e}), h = {h:.4g}")
