@@ -119,8 +119,11 @@ width on the tires alone (1.5e-4 W at 4x on the suspension springs alone; unchan
 4x the rate or force widths); 3.2e-5 W (spread 4.6 %) at 4x the deflection width,
 which moves the power by -1.4e-3 W (the limit speed by ~2e-3 mph).  The static
 equilibrium and the form of the power mean carry none of it.  Where a gradient must
-hold at the design-change scale on such a course, use
-``Smoothing(deflection=0.04 / 12, rate=0.05 / 12, force=1.0)`` or a shorter step.
+hold at the design-change scale on such a course, use a shorter step: at 0.25 ms the
+6 W speed's implicit-function gradient agrees with re-solved limits of perturbed
+vehicles to 2 % on this course and a 60 ft one (``tests/test_surface_gradient.py``),
+where a 4x deflection width (+2.0e-2, +3.4e-2), a 4x tire-contact blend alone
+(-2.5e-2, -4.0e-2) or 0.5 ms (-2.6e-2 on the 60 ft course) do not.
 """
 
 

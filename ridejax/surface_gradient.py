@@ -51,7 +51,11 @@ each halving of the step, and 4.9x at 4x the tires' contact width (numbers at
 rises by 25 % across the band, which shifts the re-solved speeds' band up by 0.004 mph
 (12 % of its half-width) from the rule's, and the staircase's secant over the shifted
 band is 5.6 % lower: with ``dP/dp`` at ``v*`` 1.7 % above the power added per unit
-of step averaged over the two re-solved speeds, the course's -4 %.
+of step averaged over the two re-solved speeds, the course's -4 %.  At a step that
+resolves those crossings, ``dt=2.5e-4`` for both the rule and the re-solves, the two
+agree to 2 % on both test courses (3.2e-3 and 7.3e-3 on the 80 ft one;
+``tests/test_surface_gradient.py``): for a decision that rests on a short course's
+limit-speed derivative, pass that step.
 
 Courses whose power stays below the limit over the speed range are ``"not reached"``;
 those at the limit already at the lowest speed ``"reached below the lowest speed"``;
