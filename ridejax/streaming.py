@@ -33,6 +33,7 @@ from jaxtyping import Array
 from ._aot import kept
 from .dynamics import EXACT, Smoothing, wheel_arrays
 from .equilibrium import solve_static
+from .filters import foh_constants, foh_output, foh_step, sos_sections, sos_step
 from .integrate import (
     DEFAULT_DT,
     VALID_TOL_S,
@@ -43,15 +44,7 @@ from .integrate import (
     setup_run,
     steps_for,
 )
-from .metrics import (
-    ABSORBED_POWER_DEN,
-    ABSORBED_POWER_NUM,
-    foh_constants,
-    foh_output,
-    foh_step,
-    sos_sections,
-    sos_step,
-)
+from .metrics import ABSORBED_POWER_DEN, ABSORBED_POWER_NUM
 from .terrain import Terrain
 from .units import G
 from .validate import OK, sample_code

@@ -10,7 +10,7 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
-from ridejax import metrics
+from ridejax import filters, metrics
 from ridejax.units import G
 
 DT = 1e-3  # 1 kHz
@@ -360,7 +360,7 @@ def test_expm_matches_scipy():
     for scale in (1e-3, 1.0, 50.0):
         m = rng.normal(size=(5, 5)) * scale
         want = scipy.linalg.expm(m)
-        got = metrics._expm(m)
+        got = filters._expm(m)
         np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-13 * np.abs(want).max())
 
 
