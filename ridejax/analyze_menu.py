@@ -30,7 +30,6 @@ __all__ = [
 ]
 
 
-
 # -- the interactive menu ---------------------------------------------------------------
 
 MENU = ("OPTIONS: STOP=-1; NEW SIGNAL=0; STATISTICS=1; PSD=2; TIME PLOT=3; HISTOGRAM=4; "

@@ -37,7 +37,6 @@ __all__ = [
 ]
 
 
-
 def _extras(text: str) -> int:
     t = text.strip().lower()
     codes = {"0": 0, "n": 0, "no": 0, "1": 1, "y": 1, "yes": 1, "2": 2, "3": 3}

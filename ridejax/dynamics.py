@@ -48,7 +48,14 @@ import numpy as np
 from jaxtyping import Array, Float
 
 from ._aot import top_level
-from .curves import PiecewiseLinear, as_prepared, knot_abscissae, pad_prepared, smooth_ramp, smooth_step
+from .curves import (
+    PiecewiseLinear,
+    as_prepared,
+    knot_abscissae,
+    pad_prepared,
+    smooth_ramp,
+    smooth_step,
+)
 from .units import G
 from .vehicle import Vehicle
 
@@ -292,7 +299,6 @@ class JaxOps:
     @staticmethod
     def stack(xs):
         return jnp.stack(xs)
-
 
 
 def n_dof(vehicle: Vehicle) -> int:
@@ -584,6 +590,12 @@ _HOST_ARRAYS: dict = {}
 
 _HOST_KEEP = 8
 """How many host results :func:`host_cached` keeps per table (the last made)."""
+
+
+def host_float(x) -> float:
+    """A concrete scalar (Python, NumPy or JAX) as a Python float, for checks and
+    messages made on the host."""
+    return float(np.asarray(x, dtype=float))
 
 
 def host_key(tree) -> tuple:

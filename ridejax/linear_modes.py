@@ -27,6 +27,7 @@ from .dynamics import (
     StaticReference,
     WheelArrays,
     host_cached,
+    host_float,
     n_dof,
     suspension_deflections,
     vector_field,
@@ -41,10 +42,6 @@ __all__ = [
     "fastest_of",
     "unstable_mode",
 ]
-
-
-def _f(x) -> float:
-    return float(np.asarray(x, dtype=float))
 
 
 # -- the linearised vehicle ------------------------------------------------------------
@@ -73,9 +70,9 @@ class ModeInfo(NamedTuple):
 
 def _masses(vehicle: Vehicle) -> np.ndarray:
     """:func:`ridejax.dynamics.masses` in NumPy."""
-    m = [_f(vehicle.sprung_weight) / (2.0 * G), _f(vehicle.pitch_inertia) / 2.0]
-    m += [_f(w.weight) / G for w in vehicle.wheels]
-    m += [_f(t.inertia) for t in vehicle.tandems]
+    m = [host_float(vehicle.sprung_weight) / (2.0 * G), host_float(vehicle.pitch_inertia) / 2.0]
+    m += [host_float(w.weight) / G for w in vehicle.wheels]
+    m += [host_float(t.inertia) for t in vehicle.tandems]
     return np.asarray(m)
 
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from .dynamics import host_float
 from .errors import InputError, warn
 from .terrain import Terrain
 from .units import INCH
@@ -21,9 +22,6 @@ __all__ = [
     "validate_terrain",
 ]
 
-
-def _f(x) -> float:
-    return float(np.asarray(x, dtype=float))
 
 MAX_ELEVATION_FT = 1.0e4
 """Terrain elevations beyond +-10 000 ft from the file's datum are refused."""
@@ -97,7 +95,7 @@ def validate_terrain(terrain: Terrain, *, vehicle: Vehicle | None = None,
                          f"{length:.3g} ft", file=file, field="DISINC", value=dx)
     notes: list[str] = []
     if vehicle is not None:
-        d = _f(vehicle.tire_diameter)
+        d = host_float(vehicle.tire_diameter)
         if d > 0:
             points = (z.size - 1) * math.ceil(dx / min(dx, d / 32.0) - 1e-9) + 1
             if points > MAX_ROAD_POINTS:

@@ -40,7 +40,7 @@ import jax
 import numpy as np
 
 from .curves import PiecewiseLinear, force_scale, host_slope_at, host_slopes, host_value
-from .dynamics import n_dof
+from .dynamics import host_float, n_dof
 from .equilibrium import solve_static
 from .errors import InputError, warn
 from .integrate import DEFAULT_DT
@@ -128,10 +128,6 @@ MAX_RUN_BYTES = 2 * 1024**3
 
 
 # -- helpers ---------------------------------------------------------------------------
-
-
-def _f(x) -> float:
-    return float(np.asarray(x, dtype=float))
 
 
 def _concrete(vehicle: Vehicle, file) -> None:
@@ -249,30 +245,30 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
     if v.hitch is not None:
         scalars += [("CGHT", v.hitch.x), ("SRHT", v.hitch.rate), ("DRHT", v.hitch.damping)]
     for name, val in scalars:
-        if not math.isfinite(_f(val)):
-            raise err("a finite number", name, _f(val))
+        if not math.isfinite(host_float(val)):
+            raise err("a finite number", name, host_float(val))
     for name, val in scalars:
-        if name in ("SRHT", "DRHT", "SPRK") and abs(_f(val)) > MAX_POINT_RATE:
+        if name in ("SRHT", "DRHT", "SPRK") and abs(host_float(val)) > MAX_POINT_RATE:
             raise err(f"a rate within {MAX_POINT_RATE:g} lb/ft or lb-s/ft (no hitch or "
-                      "sprocket is that stiff: a unit slip?)", name, _f(val))
+                      "sprocket is that stiff: a unit slip?)", name, host_float(val))
     lengths = {"L", "XC", "YC", "LK", "LWB", "SPROC", "CGHT", "SPRCL"}
     for name, val in scalars + [("DIAM", v.tire_diameter)]:
-        if name.split("(")[0] in lengths | {"DIAM"} and abs(_f(val)) > MAX_EXTENT_FT:
+        if name.split("(")[0] in lengths | {"DIAM"} and abs(host_float(val)) > MAX_EXTENT_FT:
             what = "an effective wheel diameter" if name == "DIAM" else "a distance"
             raise err(f"{what} within {MAX_EXTENT_FT:g} ft (no ground vehicle is larger: a "
-                      "unit slip?)", name, _f(val))
+                      "unit slip?)", name, host_float(val))
 
-    if not _f(v.sprung_weight) > 0:
-        raise err("a positive sprung weight (lb)", "WS", _f(v.sprung_weight))
-    if not _f(v.pitch_inertia) > 0:
-        raise err("a positive pitch inertia (slug-ft^2)", "J", _f(v.pitch_inertia))
+    if not host_float(v.sprung_weight) > 0:
+        raise err("a positive sprung weight (lb)", "WS", host_float(v.sprung_weight))
+    if not host_float(v.pitch_inertia) > 0:
+        raise err("a positive pitch inertia (slug-ft^2)", "J", host_float(v.pitch_inertia))
     for i, w in enumerate(v.wheels):
-        if not _f(w.weight) > 0:
+        if not host_float(w.weight) > 0:
             raise err(f"a positive unsprung weight for wheel {i + 1} (lb)", f"MW({i + 1})",
-                      _f(w.weight))
-    if not _f(v.tire_diameter) >= 0:
+                      host_float(w.weight))
+    if not host_float(v.tire_diameter) >= 0:
         raise err("an effective wheel diameter >= 0 (0 = no bridging)", "DIAM",
-                  _f(v.tire_diameter) * 12.0)
+                  host_float(v.tire_diameter) * 12.0)
 
     # Geometry.
     x = np.asarray(v.wheel_x, float)
@@ -290,7 +286,7 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
         raise err(f"at least one wheel behind the CG (NCG < N = {n}): all {n} wheels are "
                   "ahead of it, so the vehicle cannot balance in pitch", "NCG", n)
     for k, t in enumerate(v.tandems):
-        tj, arm, px = _f(t.inertia), _f(t.arm), _f(t.pivot_x)
+        tj, arm, px = host_float(t.inertia), host_float(t.arm), host_float(t.pivot_x)
         if not tj > 0:
             raise err(f"a positive pitch inertia for tandem {k + 1} (slug-ft^2)",
                       f"TNDJ({k + 1})", tj)
@@ -310,27 +306,27 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
             note(field, f"{what} at x = {value:g} ft is more than half a wheelbase "
                  f"({reach:g} ft) outside the wheels (x = {x[-1]:g} to {x[0]:g} ft)")
 
-    outside("XC", "the driver station", _f(v.driver_x))
-    if abs(_f(v.driver_y)) > max(wheelbase, 1.0):
-        note("YC", f"the driver station is {_f(v.driver_y):g} ft above the CG, more than "
+    outside("XC", "the driver station", host_float(v.driver_x))
+    if abs(host_float(v.driver_y)) > max(wheelbase, 1.0):
+        note("YC", f"the driver station is {host_float(v.driver_y):g} ft above the CG, more than "
              f"the wheelbase ({wheelbase:g} ft)")
     if v.sprocket is not None:
         s = v.sprocket
-        if not _f(s.clearance) > 0:
+        if not host_float(s.clearance) > 0:
             raise err("a sprocket clearance > 0 (ft): the sprocket would carry load at "
-                      "static, which the model does not support", "SPRCL", _f(s.clearance))
-        if not _f(s.rate) >= 0:
-            raise err("a sprocket contact rate >= 0 (lb/ft)", "SPRK", _f(s.rate))
-        if _f(s.rate) == 0:
+                      "static, which the model does not support", "SPRCL", host_float(s.clearance))
+        if not host_float(s.rate) >= 0:
+            raise err("a sprocket contact rate >= 0 (lb/ft)", "SPRK", host_float(s.rate))
+        if host_float(s.rate) == 0:
             note("SPRK", "the sprocket's contact rate is 0: it never pushes")
-        outside("SPROC", "the sprocket", _f(s.x))
+        outside("SPROC", "the sprocket", host_float(s.x))
     if v.hitch is not None:
         h = v.hitch
-        if not _f(h.rate) >= 0:
-            raise err("a hitch spring rate >= 0 (lb/ft)", "SRHT", _f(h.rate))
-        if not _f(h.damping) >= 0:
-            raise err("a hitch damping rate >= 0 (lb-s/ft)", "DRHT", _f(h.damping))
-        outside("CGHT", "the hitch", _f(h.x))
+        if not host_float(h.rate) >= 0:
+            raise err("a hitch spring rate >= 0 (lb/ft)", "SRHT", host_float(h.rate))
+        if not host_float(h.damping) >= 0:
+            raise err("a hitch damping rate >= 0 (lb-s/ft)", "DRHT", host_float(h.damping))
+        outside("CGHT", "the hitch", host_float(h.x))
 
     # Curves, on their own.
     for _, kind, label, c, one_way in _curves(v):
@@ -340,7 +336,7 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
     # The static solve is its own program, shared with the run (ridejax.equilibrium).
     q0, residual = solve_static(v)
     q0, residual = np.asarray(q0, float), float(residual)
-    weight = _f(v.sprung_weight) / 2 + sum(_f(w.weight) for w in v.wheels)
+    weight = host_float(v.sprung_weight) / 2 + sum(host_float(w.weight) for w in v.wheels)
     if not (np.all(np.isfinite(q0)) and residual <= 1e-6 * weight):
         raise _no_static(v, x, residual, err)
     defl, j_static, j_stiff = (np.asarray(a, float) for a in linearised(v, q0))
@@ -463,7 +459,7 @@ def _no_static(v: Vehicle, x: np.ndarray, residual: float, err) -> InputError:
     """
     n = v.n_wheels
     a = np.array([[n, x.sum()], [x.sum(), (x * x).sum()]])
-    c0, c1 = np.linalg.solve(a, [_f(v.sprung_weight) / 2, 0.0])
+    c0, c1 = np.linalg.solve(a, [host_float(v.sprung_weight) / 2, 0.0])
     loads = c0 + c1 * x
     for i, w in enumerate(v.wheels):
         top = _sup_jounce(w.spring)
@@ -472,7 +468,7 @@ def _no_static(v: Vehicle, x: np.ndarray, residual: float, err) -> InputError:
                        f"from the wheel positions); its force never exceeds {top:.0f} lb",
                        f"wheel {i + 1} spring")
         top = _sup_jounce(w.tire_spring)
-        need = loads[i] + _f(w.weight)
+        need = loads[i] + host_float(w.weight)
         if top < need:
             return err(f"a tire that can carry its static load (about {need:.0f} lb); its "
                        f"force never exceeds {top:.0f} lb", f"wheel {i + 1} tire spring")
