@@ -256,24 +256,26 @@ def test_an_unwritable_cache_warns_and_compiles(tmp_path):
     assert json.loads(r.stdout)["method"] == "rk4"
 
 
+def _count_equations(eqns) -> int:
+    """Equations of a jaxpr's ``eqns``, those of nested jaxprs (loop bodies, inner jits)
+    included."""
+    n = 0
+    for eqn in eqns:
+        n += 1
+        for p in eqn.params.values():
+            for sub in p if isinstance(p, tuple | list) else (p,):
+                sub = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr's own
+                if hasattr(sub, "eqns"):
+                    n += _count_equations(sub.eqns)
+    return n
+
+
 def _program_size(fn) -> int:
     """Operations of the largest program ``fn`` (an eager entry point) compiles: the
-    equations of that top-level jit's jaxpr, nested ones (loop bodies, inner jits)
-    included.  (The eager operations around it are traced too, each its own small
-    program in a real call, compiled once per shape: not counted.)"""
-
-    def count(eqns) -> int:
-        n = 0
-        for eqn in eqns:
-            n += 1
-            for p in eqn.params.values():
-                for sub in p if isinstance(p, tuple | list) else (p,):
-                    sub = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr's own
-                    if hasattr(sub, "eqns"):
-                        n += count(sub.eqns)
-        return n
-
-    return max(count([eqn]) for eqn in jax.make_jaxpr(fn)().jaxpr.eqns)
+    equations of that top-level jit's jaxpr, nested ones included.  (The eager
+    operations around it are traced too, each its own small program in a real call,
+    compiled once per shape: not counted.)"""
+    return max(_count_equations([eqn]) for eqn in jax.make_jaxpr(fn)().jaxpr.eqns)
 
 
 def test_one_shot_programs_do_not_grow_with_the_wheel_count(monkeypatch):
@@ -291,7 +293,7 @@ def test_one_shot_programs_do_not_grow_with_the_wheel_count(monkeypatch):
     from ridejax.bench_process import spread_wheels
     from ridejax.dynamics import DEFAULT_SMOOTHING
     from ridejax.equilibrium import solve_static
-    from ridejax.linear_modes import linearised as _linearised
+    from ridejax.linear_modes import linearised
 
     monkeypatch.setattr(_aot, "_FOLDER", [None])  # the jitted programs, not exported ones
     sizes = {}
@@ -299,7 +301,7 @@ def test_one_shot_programs_do_not_grow_with_the_wheel_count(monkeypatch):
         veh = VEH if n == 2 else spread_wheels(VEH, n)
         q0 = np.zeros(2 + n)  # the state; its values do not shape the program
         sizes[n] = (_program_size(lambda v=veh: solve_static(v, DEFAULT_SMOOTHING)),
-                    _program_size(lambda v=veh, q=q0: _linearised(v, q)))
+                    _program_size(lambda v=veh, q=q0: linearised(v, q)))
     for what, small, large in zip(("static solve", "linearisation"), *sizes.values(),
                                   strict=True):
         assert large <= 1.1 * small, (what, small, large)
@@ -309,19 +311,7 @@ def _named_program_size(fn, name: str) -> int:
     """Operations (nested included, as :func:`_program_size`) of the top-level jit named
     ``name`` that ``fn`` (an eager entry point) calls."""
     jaxpr = jax.make_jaxpr(fn)().jaxpr
-
-    def count(eqns) -> int:
-        n = 0
-        for eqn in eqns:
-            n += 1
-            for p in eqn.params.values():
-                for sub in p if isinstance(p, tuple | list) else (p,):
-                    sub = getattr(sub, "jaxpr", sub)
-                    if hasattr(sub, "eqns"):
-                        n += count(sub.eqns)
-        return n
-
-    sizes = [count([e]) for e in jaxpr.eqns if e.params.get("name") == name]
+    sizes = [_count_equations([e]) for e in jaxpr.eqns if e.params.get("name") == name]
     assert len(sizes) == 1, f"{name}: {len(sizes)} programs"
     return sizes[0]
 
