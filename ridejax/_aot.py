@@ -28,7 +28,7 @@ from pathlib import Path
 import equinox as eqx
 import jax
 
-__all__ = ["kept", "set_folder", "top_level"]
+__all__ = ["enabled", "kept", "set_folder", "top_level"]
 
 _FOLDER: list[Path | None] = [None]
 _LOADED: dict[str, object] = {}
@@ -38,6 +38,11 @@ def set_folder(path: Path | None) -> None:
     """Where exported programs are kept (None: nowhere; the plain jit path)."""
     _FOLDER[0] = None if path is None else Path(path)
     _LOADED.clear()
+
+
+def enabled() -> bool:
+    """Whether programs are kept on disk (the cache folder is set)."""
+    return _FOLDER[0] is not None
 
 
 @functools.cache
@@ -168,4 +173,43 @@ def kept(fun=None, *, once: bool = False):
             return jitted(top_level())(*args)
         return run[top_level()](*leaves)
 
+    def precompile(*args) -> bool:
+        """Compile the top-level program for ``args`` now, without running it.
+
+        ``args`` as for a call, any array given as a ``jax.ShapeDtypeStruct`` (with its
+        sharding): a later call with arrays of those shapes, dtypes and shardings finds
+        the program compiled.  For a background thread (:mod:`ridejax._ahead`): XLA
+        compiles without the GIL, so the caller's thread goes on meanwhile.  Only with
+        the cache folder set (else nothing is done: False); never raises for a program
+        that cannot be exported (False), like a call.
+        """
+        if _FOLDER[0] is None:
+            return False
+        dyn, static = eqx.partition(args, _array_or_spec)
+        leaves, treedef = jax.tree.flatten(dyn)
+        fast = (fun, treedef, _hashable(static),
+                tuple((x.shape, x.dtype, _sharding_key(x)) for x in leaves))
+        run = _LOADED.get(fast)
+        if run is None:
+            try:
+                exp = _load_or_export(fun, _key(fun, static, treedef, leaves), static,
+                                      treedef, leaves)
+            except Exception:
+                _LOADED[fast] = None
+                return False
+            run = {top: jax.jit(exp.call, compiler_options=quick() if once and top
+                                else None) for top in (True, False)}
+            _LOADED[fast] = run
+        if run is None:
+            return False
+        specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=_named_sharding(x))
+                 for x in leaves]
+        run[True].lower(*specs).compile()
+        return True
+
+    call.precompile = precompile
     return call
+
+
+def _array_or_spec(x) -> bool:
+    return eqx.is_array(x) or isinstance(x, jax.ShapeDtypeStruct)

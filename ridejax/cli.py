@@ -73,10 +73,13 @@ def _process_age_s() -> float | None:
 def _timings_line(startup_s: float | None, stats, total_s: float) -> str:
     jax_s = stats.trace_s + stats.lower_s + stats.compile_s
     start = f"start-up and imports {startup_s:.2f} s; " if startup_s is not None else ""
-    rest = total_s - jax_s
+    # What a second thread spent alongside (a kernel compiled ahead) is not waited for.
+    rest = total_s - (jax_s - stats.background_s)
+    ahead = (f"; {stats.background_s:.2f} s of it on a second thread, alongside"
+             if stats.background_s > 0 else "")
     return (f"timings: {start}JAX {jax_s:.2f} s (tracing {stats.trace_s:.2f}, lowering "
             f"{stats.lower_s:.2f}, compiling or loading {stats.compile_s:.2f}: "
-            f"{stats.compiles} program(s), {stats.cache_hits} from the cache); the rest "
+            f"{stats.compiles} program(s), {stats.cache_hits} from the cache{ahead}); the rest "
             f"{rest:.2f} s (the runs, checks and output); total "
             f"{total_s + (startup_s or 0.0):.2f} s")
 
@@ -238,6 +241,12 @@ def _joined() -> bool:
     return is_distributed()
 
 
+def _compiling_ahead() -> bool:
+    from ._ahead import busy
+
+    return busy()
+
+
 def entry() -> None:
     """The ``ridejax`` console script: the process's XLA settings, then :func:`main`.
 
@@ -268,6 +277,12 @@ def entry() -> None:
     if status not in (0, 130) and _joined():
         # A --distributed run that failed: JAX's exit would wait for the other processes
         # at a shutdown barrier (one of them may be dead); everything is said: leave.
+        with contextlib.suppress(Exception):
+            sys.stderr.flush()
+        os._exit(status)
+    if status not in (0, 130) and _compiling_ahead():
+        # A command that failed while its kernel still compiles on a background thread
+        # (ridejax._ahead): the teardown would free XLA's runtime under that thread.
         with contextlib.suppress(Exception):
             sys.stderr.flush()
         os._exit(status)

@@ -287,6 +287,18 @@ def _surface(plan: Plan, names, labels, speeds_mph, *, metric: str, limit: float
                         heights_in=heights_in, refine_s=time.perf_counter() - t0)
 
 
+def surface_plan(vehicle: Vehicle, terrains: Sequence[Terrain], speeds_mph, *, dt: float,
+                 smoothing: Smoothing = EXACT, chunk_size=None,
+                 memory_mb: float = DEFAULT_MEMORY_MB, devices=None) -> Plan:
+    """The :class:`~ridejax.sweep.Plan` of a terrain x speed surface (one kernel for the
+    grid and its refinement).  Unchecked: :func:`speed_limit_surface` checks first."""
+    speeds_mph = np.asarray(speeds_mph, float)
+    return Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
+                smoothing=smoothing, chunk_size=chunk_size, memory_mb=memory_mb,
+                max_batch=len(terrains) * speeds_mph.size, devices=devices,
+                speeds_mph=speeds_mph)
+
+
 def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metric: str,
                   limit: float, kind: str, desc: str, heights_in=None, refine: bool,
                   xtol_mph: float, dt, smoothing: Smoothing, chunk_size, memory_mb: float,
@@ -294,10 +306,8 @@ def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metr
     """Validate, plan one kernel for every run, and build the :class:`LimitSurface`."""
     speeds_mph = check_speeds(speeds_mph)
     dt = checked_step(vehicle, terrains, dt, validate)
-    plan = Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
-                smoothing=smoothing, chunk_size=chunk_size, memory_mb=memory_mb,
-                max_batch=len(terrains) * speeds_mph.size, devices=devices,
-                speeds_mph=speeds_mph)
+    plan = surface_plan(vehicle, terrains, speeds_mph, dt=dt, smoothing=smoothing,
+                        chunk_size=chunk_size, memory_mb=memory_mb, devices=devices)
     return _surface(plan, [t.name for t in terrains], [t.label for t in terrains],
                     speeds_mph, metric=metric, limit=float(limit), refine=refine,
                     xtol_mph=xtol_mph, progress=progress, kind=kind,

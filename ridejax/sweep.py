@@ -280,8 +280,41 @@ class Plan:
         self._repl = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
         self._vehicle = jax.tree.map(lambda x: jax.device_put(x, self._repl)
                                      if eqx.is_array(x) else x, physics_only(vehicle))
-        self._static = static_of(physics_only(vehicle), self.smoothing, self._repl)
+        self._static_value = None  # the static solve, at the first chunk (lazy: below)
         self._host = jax.tree.map(np.asarray, self.stacked)
+
+    @property
+    def _static(self):
+        # Solved when first needed rather than here, so that a plan can be made (and its
+        # kernel compiled, :meth:`precompile`) while the vehicle is still being checked.
+        if self._static_value is None:
+            self._static_value = static_of(physics_only(self.vehicle), self.smoothing,
+                                           self._repl)
+        return self._static_value
+
+    def precompile(self) -> bool:
+        """Compile the kernel that :meth:`evaluate` will call, without running it.
+
+        Needs no static solve (its result enters the kernel as data: only its shape is
+        used here), so a caller may run this in a background thread while the vehicle
+        is checked (:mod:`ridejax._ahead`); the first chunk then finds the kernel
+        compiled.  Only for the default metrics with the cache folder set; False where
+        nothing was compiled.
+        """
+        if not self.runtime_steps:
+            return False
+
+        def spec(x, sharding):
+            return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
+
+        c = self.chunk_size
+        roads = jax.tree.map(lambda x: jax.ShapeDtypeStruct((c, *x.shape[1:]), x.dtype,
+                                                            sharding=self._shard), self._host)
+        speeds = spec(np.zeros(c), self._shard)
+        steps = spec(np.int32(0), self._repl)
+        static = (spec(np.zeros(n_dof(self.vehicle)), self._repl), spec(np.float64(0), self._repl))
+        return streaming_kernel.precompile(self._vehicle, roads, speeds, steps, self.dt,
+                                           self.smoothing, static)
 
     def _chunk(self, sel, speeds_ftps, n):
         """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``."""

@@ -202,7 +202,9 @@ class CompileStats:
 
     ``trace_s`` tracing to jaxprs, ``lower_s`` lowering to StableHLO, ``compile_s``
     XLA compiles and persistent-cache loads (``cache_hits`` of the ``compiles``
-    requests were loaded, ``cache_misses`` compiled and written).
+    requests were loaded, ``cache_misses`` compiled and written).  ``background_s``:
+    the part of those seconds spent on threads other than the main one (a kernel
+    compiled ahead, :mod:`ridejax._ahead`), alongside the main thread's work.
     """
 
     traces: int = 0
@@ -213,18 +215,19 @@ class CompileStats:
     compile_s: float = 0.0
     cache_hits: int = 0
     cache_misses: int = 0
+    background_s: float = 0.0
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def snapshot(self) -> CompileStats:
         with self._lock:
             return CompileStats(self.traces, self.trace_s, self.lowerings, self.lower_s,
                                 self.compiles, self.compile_s, self.cache_hits,
-                                self.cache_misses)
+                                self.cache_misses, self.background_s)
 
     def __sub__(self, other: CompileStats) -> CompileStats:
         return CompileStats(*(getattr(self, k) - getattr(other, k) for k in (
             "traces", "trace_s", "lowerings", "lower_s", "compiles", "compile_s",
-            "cache_hits", "cache_misses")))
+            "cache_hits", "cache_misses", "background_s")))
 
 
 _STATS: CompileStats | None = None
@@ -250,6 +253,8 @@ def compile_stats() -> CompileStats:
                 with stats._lock:
                     setattr(stats, n, getattr(stats, n) + 1)
                     setattr(stats, t, getattr(stats, t) + secs)
+                    if threading.current_thread() is not threading.main_thread():
+                        stats.background_s += secs
 
         def on_event(event, **_):
             if event in counts:

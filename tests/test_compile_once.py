@@ -182,6 +182,39 @@ def test_refinement_reuses_the_grid_kernel():
     assert abs(float(at["absorbed_power_w"]) - 6.0) < 2e-3
 
 
+def test_a_kernel_compiled_ahead_is_the_one_the_grid_runs(tmp_path):
+    """``ridejax surface`` compiles its grid's kernel on a second thread while the vehicle
+    is checked (ridejax._ahead): the grid must then compile nothing and give the runs'
+    own numbers.  The chunk size (3, used nowhere else) makes a kernel no other test
+    compiled, so a precompile that missed the grid's program shows as a trace here."""
+    from ridejax import _ahead, _aot
+    from ridejax.speed_limit import surface_plan
+
+    ters = [ridejax.load_terrain("RAND100"), ridejax.load_terrain("RAND300")]
+    speeds = np.array([13.0, 15.0, 17.0])
+    saved = _aot._FOLDER[0]
+    _aot.set_folder(tmp_path)
+    try:
+        plan = surface_plan(VEH, ters, speeds, dt=1e-3, chunk_size=3)
+        plan._static  # noqa: B018 - the static solve first: only the kernel is counted
+        before = sw.trace_count()
+        _ahead.start(lambda: plan).join()
+        assert sw.trace_count() == before + 1  # traced (exported) on the thread
+        ti, v = np.repeat([0, 1], 3), np.tile(speeds, 2) * MPH
+        out, n = _compiles(lambda: plan.evaluate(ti, v))
+    finally:
+        _aot.set_folder(saved)
+    assert n == 0, f"the grid compiled {n} program(s) after the kernel was compiled ahead"
+    # Same numbers as the run made alone (another program: the wheels as arrays, not per
+    # dof), to 1e-12 as the sweep tests: rounding differences of ~1e-16 per step, and
+    # this run does not amplify them (a 1-ulp change of its speed moves the power by
+    # ~4e-15; at 25 mph on this course, where wheels leave the ground and meet the
+    # stops, the same 1 ulp moves it by 1.4e-5, so no program-to-program 1e-12 holds).
+    alone = ridejax.simulate_metrics(VEH, make_road(VEH, ters[1]), 15.0 * MPH)
+    want = float(alone["absorbed_power_w"])
+    assert abs(out["absorbed_power_w"][4] - want) <= 1e-12 * abs(want)
+
+
 def test_memory_bound_sizes_a_streaming_chunk_with_long_tables():
     # A 1e6-point table is 16 MB per run (both tables): 100 MB holds six runs; the
     # catalog's tables are far below any sensible bound, so it does not bind there.

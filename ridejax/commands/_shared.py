@@ -80,18 +80,21 @@ def located(e, file) -> Exception:
     return e.located(file=str(file), card=card, columns=cols)
 
 
-def load_vehicle(spec):
+def load_vehicle(spec, *, check: bool = True):
     """The vehicle of a command line, checked physically, every error naming its file.
 
     The checks (:func:`ridejax.validate.validate_vehicle`) run here, at the boundary where
     the file is read, so that an error names the file and card whichever check raises it;
     their warnings are left to the run, which checks again (in a few ms) and says them once.
+    ``check=False``: read only (the caller runs :func:`check_vehicle` itself, before any
+    result is computed from the vehicle).
     """
     from ..catalog import load_vehicle as _load
 
     file = vehicle_file(spec)
     vehicle = _load(spec)
-    check_vehicle(vehicle, file)
+    if check:
+        check_vehicle(vehicle, file)
     return vehicle
 
 

@@ -353,6 +353,35 @@ def _batch_note(surface) -> str:
             f"{refine})")
 
 
+def _compile_ahead(args, vehicle, specs):
+    """:func:`ridejax._ahead.start` for the terrain grid of these arguments (a no-op
+    without a terrain grid, with --distributed, or with the compilation cache off)."""
+    from .. import _ahead, _aot
+
+    if not specs or getattr(args, "distributed", None) or not _aot.enabled():
+        return _ahead.Ahead(None)
+    import warnings
+
+    from ..catalog import load_terrain
+    from ..crossings import checked_step
+    from ..speed_limit import surface_plan
+    from ..sweep import parse_speeds
+
+    try:
+        # Read here, unchecked and silent (their checks, with the vehicle, come later and
+        # say what is wrong); only the thread below is speculative about the vehicle.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            terrains = [load_terrain(f) for s in specs for f in (terrain_files(s) or [s])]
+            speeds = parse_speeds(args.speeds, "--speeds")
+    except Exception:
+        return _ahead.Ahead(None)
+    dt = checked_step(vehicle, terrains, args.dt, validate=False)
+    return _ahead.start(lambda: surface_plan(
+        vehicle, terrains, speeds, dt=dt, chunk_size=args.chunk_size,
+        memory_mb=args.memory_mb))
+
+
 def run(args) -> int:
     from ._shared import start_distributed
 
@@ -365,7 +394,7 @@ def run(args) -> int:
     from ..errors import InputError
     from ..speed_limit import bad_runs, obstacle_surface, speed_limit_surface
     from ..sweep import SweepInterrupted
-    from ._shared import load_vehicle, number, run_steps
+    from ._shared import check_vehicle, load_vehicle, number, run_steps
     from ._shared import speeds as parse_speeds
 
     t0 = time.perf_counter()
@@ -415,7 +444,11 @@ def run(args) -> int:
     from ..distributed import from_main
 
     from_main(check_outputs)
-    vehicle = load_vehicle(args.vehicle)
+    vehicle = load_vehicle(args.vehicle, check=False)
+    # The terrain grid's kernel compiles on the second core while the vehicle is checked
+    # (ridejax._ahead: speculative, joined before the grid; changes no number).
+    ahead = _compile_ahead(args, vehicle, specs)
+    check_vehicle(vehicle, vehicle_file(args.vehicle))
     dt = args.dt
     speeds = parse_speeds(args.speeds, "--speeds")
     heights = parse_heights(args.obstacle_heights) if args.obstacle_heights else None
@@ -473,6 +506,7 @@ def run(args) -> int:
     ter = obs = lev = None
     try:
         if terrains is not None:
+            ahead.join()
             ter = speed_limit_surface(vehicle, terrains, speeds, limit_w=args.power_limit,
                                       journal=section("terrain"), **common)
         if rms is not None:

@@ -1,0 +1,62 @@
+"""Compiling a surface's kernel in a background thread while the vehicle is checked.
+
+A first ``ridejax surface`` process spends its seconds in three serial stretches: the
+vehicle's checks (the static solve, traced and compiled), the sweep kernel's trace and
+its XLA compile (~2.5 s for the jeep), then the runs.  XLA compiles without holding
+Python's GIL, so on a machine with a second core the kernel can be compiled while the
+checks trace and compile theirs: the kernel needs the vehicle's structure and the
+courses' table lengths, not the static solve (its result is data to the kernel).
+
+:func:`start` does that speculatively, from a vehicle that has only been read: whatever
+goes wrong there (an invalid vehicle, a course that does not bridge) is dropped, and the
+checks that follow raise it with their own message; at worst a kernel was compiled for
+nothing.  The caller :meth:`Ahead.join` s it before the sweep, so the sweep's first chunk
+finds the kernel compiled and nothing is compiled twice.  Nothing here changes a
+number: the kernel compiled is the one the sweep would have compiled itself.
+"""
+
+from __future__ import annotations
+
+import threading
+
+__all__ = ["Ahead", "busy", "start"]
+
+_RUNNING: list[threading.Thread] = []
+
+
+class Ahead:
+    """A background compile (a thread); :meth:`join` waits for it, never raises."""
+
+    def __init__(self, thread: threading.Thread | None):
+        self._thread = thread
+
+    def join(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+
+
+def start(make_plan) -> Ahead:
+    """Run ``make_plan().precompile()`` in a daemon thread; exceptions there are dropped.
+
+    ``make_plan``: a callable returning a :class:`ridejax.sweep.Plan` made with the same
+    arguments as the sweep that will follow (so the kernel compiled is that sweep's).
+    """
+
+    def work():
+        try:
+            make_plan().precompile()
+        except Exception:  # noqa: S110 - speculative: the checks that follow say it
+            pass
+
+    thread = threading.Thread(target=work, name="ridejax-compile-ahead", daemon=True)
+    _RUNNING[:] = [t for t in _RUNNING if t.is_alive()] + [thread]
+    thread.start()
+    return Ahead(thread)
+
+
+def busy() -> bool:
+    """Whether a background compile is still running (the process should then leave by
+    ``os._exit`` after flushing: the interpreter's teardown would free XLA's runtime
+    under the compiling thread)."""
+    return any(t.is_alive() for t in _RUNNING)
