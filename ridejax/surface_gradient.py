@@ -55,7 +55,8 @@ of step averaged over the two re-solved speeds, the course's -4 %.  At a step th
 resolves those crossings, ``dt=2.5e-4`` for both the rule and the re-solves, the two
 agree to 2 % on both test courses (3.2e-3 and 7.3e-3 on the 80 ft one;
 ``tests/test_surface_gradient.py``): for a decision that rests on a short course's
-limit-speed derivative, pass that step.
+limit-speed derivative, pass that step (``dt=2.5e-4``; on the command line
+``ridejax sensitivity ... --limit 6W --dt 0.00025``).
 
 Courses whose power stays below the limit over the speed range are ``"not reached"``;
 those at the limit already at the lowest speed ``"reached below the lowest speed"``;
@@ -135,6 +136,8 @@ class SurfaceGradient:
             unit, ``dP_dv`` in W per mph) or ``"peak_g"``
             (:func:`obstacle_speed_gradients`: the true peak's, g per unit and g per mph).
         heights_in: ``(R,)`` obstacle heights, in (``metric="peak_g"``), else None.
+        dt: the step, s, of the surface and of its gradient (the one given, or the one
+            chosen as :func:`ridejax.run.ride` does).
     """
 
     vehicle_name: str
@@ -153,6 +156,7 @@ class SurfaceGradient:
     speed_step: float
     metric: str = "absorbed_power_w"
     heights_in: np.ndarray | None = None
+    dt: float | None = None
 
     @property
     def effect_mph(self) -> np.ndarray:
@@ -190,6 +194,7 @@ class SurfaceGradient:
             ("limit_g" if peak else "limit_w"): self.limit_w,
             "speeds_mph": [float(v) for v in self.speeds_mph],
             "smoothing": dataclasses.asdict(self.smoothing),
+            "dt_s": None if self.dt is None else float(self.dt),
             "derivative": f"d_limit_speed_mph: derivative of the course's limiting speed "
                           f"(where {what} reaches the limit) with respect to the "
                           f"parameter, mph per unit of the parameter (units as in the "
@@ -333,7 +338,9 @@ def limit_speed_gradients(
         space: the design variables (default: every spring and damper breakpoint and
             end slope, less what validation pins, as ``ridejax sensitivity``).
         smoothing: the model, for the surface and its gradient (default smoothed).
-        dt: step, s (None: chosen as :func:`ridejax.run.ride` does).
+        dt: step, s, of the surface and of its gradient (None: chosen as
+            :func:`ridejax.run.ride` does, 1 ms for ordinary vehicles; on a short course
+            pass ``2.5e-4``, which resolves the contact events, at 4x the steps per run).
         speed_step: relative half-width of the ``dP/dv`` secant.
         xtol_mph: refinement tolerance of the limiting speeds, mph.
         progress: a progress bar for the surface's sweep.
@@ -367,7 +374,7 @@ def limit_speed_gradients(
         status=status, speed_mph=speed, dv_dp=dv_dp, dP_dp=dp_dp, dP_dv=dp_dv, space=space,
         typical_change=space.typical_change(vehicle), limit_w=float(limit_w),
         speeds_mph=np.asarray(surf.grid.speeds_mph, float), smoothing=smoothing,
-        speed_step=float(speed_step))
+        speed_step=float(speed_step), dt=float(surf.grid.dt))
 
 
 def obstacle_speed_gradients(
@@ -425,4 +432,5 @@ def obstacle_speed_gradients(
         status=status, speed_mph=speed, dv_dp=dv_dp, dP_dp=da_dp, dP_dv=da_dv, space=space,
         typical_change=space.typical_change(vehicle), limit_w=float(limit_g),
         speeds_mph=np.asarray(surf.grid.speeds_mph, float), smoothing=smoothing,
-        speed_step=float(speed_step), metric="peak_g", heights_in=np.asarray(heights))
+        speed_step=float(speed_step), metric="peak_g", heights_in=np.asarray(heights),
+        dt=float(surf.grid.dt))

@@ -162,3 +162,99 @@ def test_cli_surface_gradient_json(tmp_path, capsys):
     d = c[0]["d_limit_speed_mph"]["wheel 1 damper force[3]"]
     assert d["unit"] == "lb" and d["d_limit_speed_mph"] != 0.0
     assert "wheel 1 damper rate[2]" not in c[0]["d_limit_speed_mph"]  # held: f(0) = 0
+
+
+def test_cli_dt_reaches_the_surface_gradient(tmp_path, capsys, monkeypatch):
+    """``sensitivity --limit --dt``: the CLI's limit speed and derivatives are those of
+    ``limit_speed_gradients(..., dt=...)`` called directly, and not the default step's.
+
+    Cheap on purpose: one 60 ft course (6 W at 11.4 mph), a three-speed grid around its
+    crossing, a 2 ms step (half the default's runs), and one compiled gradient: the
+    direct call is given the design space the CLI built (caught on its way through), so
+    it reuses the CLI's compiled kernels (keyed by the space); the default step is told
+    apart by its limit speed alone (the surface: forward runs, no second gradient to
+    compile).  Tolerance 1e-9 relative: the CLI and the direct call run the same
+    programs on the same inputs (the same terrain file read back, the same grid), so
+    they agree to rounding (XLA:CPU is deterministic).  The
+    step moves this course's 6 W speed by 8e-3 mph (7e-4 relative, 2 ms against 1 ms;
+    its derivatives by percents: the front spring's by 4 %; the module's docstring says
+    why short courses are step-sensitive), far above that tolerance and 80x the speed
+    solves' own tolerance (xtol 1e-4 mph): a CLI that ignored ``--dt`` would give the
+    default step's speed and fail the comparison.
+    """
+    import ridejax.surface_gradient as sg
+    from ridejax.speed_limit import speed_limit_surface
+
+    seen = []
+    real = sg.limit_speed_gradients
+
+    def spy(*a, **k):
+        seen.append(real(*a, **k))
+        return seen[-1]
+
+    monkeypatch.setattr(sg, "limit_speed_gradients", spy)
+    course = _courses()[0]
+    path = write_terrain(course, tmp_path / f"{course.name}.ter")
+    assert main(["sensitivity", "m151a1", "--terrain", str(path), "--speeds", "10:2:14",
+                 "--limit", "6W", "--dt", "0.002", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["dt_s"] == 0.002
+    (c,) = rep["courses"]
+    veh = ridejax.load_vehicle("m151a1")
+    ter = ridejax.load_terrain(str(path))
+    speeds = np.array([10.0, 12.0, 14.0])
+    coarse = real(veh, [ter], speeds, dt=2e-3, space=seen[0].space)
+    assert coarse.status == [REACHED] and coarse.space.names == seen[0].space.names
+    cli = np.array([c["d_limit_speed_mph"][n]["d_limit_speed_mph"] for n in coarse.space.names])
+    np.testing.assert_allclose(cli, coarse.dv_dp[0], rtol=1e-9, atol=0)
+    assert c["limit_speed_mph"] == pytest.approx(coarse.speed_mph[0], rel=1e-9, abs=0)
+    default = speed_limit_surface(veh, [ter], speeds, smoothing=DEFAULT_SMOOTHING,
+                                  xtol_mph=1e-4)  # limit_speed_gradients' own surface
+    assert float(default.grid.dt) == DEFAULT_DT and default.crossings.status[0] == REACHED
+    gap = abs(float(default.crossings.speed_mph[0]) - coarse.speed_mph[0])
+    assert gap > 1e-3, gap  # 10x the solves' xtol and 1e5x the tolerance; measured 8e-3
+
+
+BAD_DT = [("0", "a step (s): a finite number > 0"), ("-1e-3", "a finite number > 0"),
+          ("nan", "a finite number > 0"), ("inf", "a finite number > 0"),
+          ("0.5", "a step dt <= 0.00684 s")]  # the jeep's fastest mode (23 Hz, stiffest)
+
+
+@pytest.mark.parametrize("mode", [["BUMPS3"], ["--terrain", "BUMPS3", "--limit", "6W"]],
+                         ids=["one run", "surface gradient"])
+@pytest.mark.parametrize(("dt", "says"), BAD_DT, ids=[d for d, _ in BAD_DT])
+def test_cli_bad_dt_is_refused_naming_it(monkeypatch, capsys, mode, dt, says):
+    """A bad ``--dt`` is an InputError naming ``--dt`` and what it expects, before any
+    run (the computations are stubbed to fail if reached)."""
+    import ridejax.surface_gradient
+    import ridejax.tune
+
+    def no_run(*a, **k):
+        raise AssertionError("ran with a bad --dt")
+
+    monkeypatch.setattr(ridejax.surface_gradient, "limit_speed_gradients", no_run)
+    monkeypatch.setattr(ridejax.tune, "sensitivities", no_run)
+    assert main(["sensitivity", "m151a1", *mode, f"--dt={dt}"]) == 2
+    err = capsys.readouterr().err
+    assert "field --dt = " in err and says in err, err
+
+
+def test_cli_dt_reaches_the_one_run_sensitivities(monkeypatch):
+    """The one-run form passes ``--dt`` on too (and 1 ms without it, as before); stubbed
+    at the call, so no run is made."""
+    import ridejax.tune
+
+    class Reached(Exception):
+        pass
+
+    steps = []
+
+    def stub(*a, **k):
+        steps.append(k["dt"])
+        raise Reached
+
+    monkeypatch.setattr(ridejax.tune, "sensitivities", stub)
+    for extra in (["--dt", "0.0005"], []):
+        with pytest.raises(Reached):
+            main(["sensitivity", "m151a1", "BUMPS3", *extra])
+    assert steps == [5e-4, DEFAULT_DT]

@@ -63,6 +63,12 @@ def add_parser(sub):
     p.add_argument("--limit", default=None,
                    help="the surface gradient: d(limit speed)/d(parameter) for each "
                         "course, e.g. 6W (absorbed power)")
+    p.add_argument("--dt", type=float, default=None, metavar="SECONDS",
+                   help="step, s (default 0.001; with --limit chosen as for ride, 0.001 "
+                        "for ordinary vehicles).  On a short course 1 ms does not resolve "
+                        "the tires' contact events and the --limit derivatives miss by a "
+                        "few %%: 0.00025 resolves them (4x the steps of every run; the "
+                        "command's time, mostly tracing and compiling, grows far less)")
     add_units(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object keyed by wheel, curve and breakpoint")
@@ -100,14 +106,17 @@ def _peak_line(name: str, pk: dict) -> str:
 
 def run(args) -> int:
     from ..errors import InputError
+    from ..integrate import DEFAULT_DT
     from ..tune import sensitivities
     from ._shared import load_terrain, load_vehicle, number, run_steps
 
     if args.distributed and args.limit is None and not args.terrains:
         raise InputError("--distributed with the surface gradient (--terrain ... --limit): "
                          "one run's sensitivity is not split", field="--distributed")
+    number(args.dt, "--dt", "a step (s)")
     start_distributed(args, outputs=())  # before anything computes
     vehicle = load_vehicle(args.vehicle)
+    _check_dt(vehicle, args.dt)
     if args.limit is not None or args.terrains:
         return _run_surface(args, vehicle)
     if args.terrain is None:
@@ -117,13 +126,15 @@ def run(args) -> int:
     if args.temperature is not None:
         number(args.temperature, "--temperature", "a temperature of the smooth peak (g)")
     terrain = load_terrain(args.terrain, vehicle)
-    run_steps(vehicle, terrain, args.speed, None, "--speed")
+    dt = DEFAULT_DT if args.dt is None else float(args.dt)  # the run's step as before: 1 ms
+    run_steps(vehicle, terrain, args.speed, dt, "--speed")
     rep = sensitivities(vehicle, terrain, args.speed, temperature_g=args.temperature,
-                        excess=args.excess / 100.0, tie_tolerance=args.tie_tolerance / 100.0)
+                        excess=args.excess / 100.0, tie_tolerance=args.tie_tolerance / 100.0,
+                        dt=dt)
     if args.json:
         print(json.dumps({
             "vehicle": vehicle.name, "terrain": terrain.label or terrain.name,
-            "speed_mph": float(args.speed), "absorbed_power_w": rep["absorbed_power_w"],
+            "speed_mph": float(args.speed), "dt_s": dt, "absorbed_power_w": rep["absorbed_power_w"],
             "peak_g": rep["peak_g"], "smooth_peak_g": rep["smooth_peak_g"],
             "temperature_g": rep["temperature_g"], "peak_g_30hz": rep["peak_g_30hz"],
             "smooth_peak_g_30hz": rep["smooth_peak_g_30hz"],
@@ -134,7 +145,7 @@ def run(args) -> int:
         return 0
     sm = rep["smoothing"]
     print(f"SENSITIVITIES  {vehicle.name}  over  {terrain.label or terrain.name}  at "
-          f"{args.speed:.1f} MPH")
+          f"{args.speed:.1f} MPH  (step {dt * 1e3:g} ms)")
     print(f"absorbed power {rep['absorbed_power_w']:.4f} W")
     print(_peak_line("peak", rep["peak"]))
     print(_peak_line("30 Hz peak", rep["peak_30hz"]))
@@ -160,13 +171,35 @@ def run(args) -> int:
               f"{r['d_smooth_peak_g'] / k:>11.3e} {r['d_peak_g_30hz'] / k:>11.3e} "
               f"{r['typical_change'] * k:>9.4g} {way:<4} {r['effect_w']:>+9.4f} "
               f"{r['effect_g']:>+9.4f}{mark}")
-    print(f"\nUNITS: {units_phrase(args.units)}; VALUE, TYPICAL and the derivatives per UNIT (--units in|ft).")
+    print(f"\nUNITS: {units_phrase(args.units)}; VALUE, TYPICAL and the derivatives per UNIT "
+          "(--units in|ft).")
     print("WAY: the directions a typical change may go and stay a valid vehicle "
           "(+ only: the value sits on a bound).")
     if jumps:
         print("*: one typical change of this parameter closes the gap to the next local "
               "peak (linearised): the peak may jump, and EFFECT g is then not its change.")
     return 0
+
+
+def _check_dt(vehicle, dt) -> None:
+    """A ``--dt`` given (already a finite number > 0) checked against the vehicle's
+    fastest mode (:func:`ridejax.validate.choose_time_step`, the check ``ride`` makes),
+    its refusal naming ``--dt``: a step too large for RK4 is bad input, not a run."""
+    if dt is None:
+        return
+    import warnings
+
+    from ..errors import InputError
+    from ..validate import choose_time_step
+
+    try:
+        with warnings.catch_warnings():  # the run itself warns about the vehicle
+            warnings.simplefilter("ignore")
+            choose_time_step(vehicle, float(dt))
+    except InputError as e:
+        if e.field != "dt":
+            raise
+        raise InputError(e.expected, field="--dt", value=dt) from None
 
 
 def _parse_limit(text: str) -> float:
@@ -190,7 +223,7 @@ def _run_surface(args, vehicle) -> int:
     from ..speed_limit import REACHED
     from ..surface_gradient import limit_speed_gradients
     from ..sweep import parse_speeds
-    from ._shared import load_terrain
+    from ._shared import load_terrain, run_steps
 
     if args.terrain is not None:
         raise InputError("the courses as --terrain (repeatable) with --limit, not a "
@@ -200,12 +233,16 @@ def _run_surface(args, vehicle) -> int:
     limit = _parse_limit("6W" if args.limit is None else args.limit)
     speeds = parse_speeds(args.speeds or "2:1:31", "--speeds")
     terrains = [load_terrain(t) for t in args.terrains]
-    res = limit_speed_gradients(vehicle, terrains, speeds, limit_w=limit)
+    for t in terrains:  # as ``ridejax surface``: the grid's runs fit, at the step asked
+        for v in (speeds.min(), speeds.max()):
+            run_steps(vehicle, t, float(v), args.dt, "--speeds", where=t.name or t.label)
+    res = limit_speed_gradients(vehicle, terrains, speeds, limit_w=limit, dt=args.dt)
     if args.json:
         print(json.dumps(res.to_json(), indent=2))
         return 0
     print(f"SURFACE GRADIENT  {vehicle.name}: d({limit:g} W speed)/d(parameter), speeds "
-          f"{speeds.min():g} to {speeds.max():g} mph, smoothed model")
+          f"{speeds.min():g} to {speeds.max():g} mph, smoothed model, step "
+          f"{res.dt * 1e3:g} ms")
     reached = [i for i, s in enumerate(res.status) if s == REACHED]
     for i, name in enumerate(res.names):
         what = (f"{res.speed_mph[i]:.3f} mph (dP/dv {res.dP_dv[i]:.4g} W/mph)"
