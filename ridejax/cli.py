@@ -126,6 +126,9 @@ def main(argv: list[str] | None = None, *, command_line: bool = False) -> int:
     except InputError as e:
         if args.debug:
             raise
+        if e.field == "dt" and e.file is None and getattr(args, "dt", None) is not None:
+            # The library names its argument; on the command line it is the option.
+            e = InputError(e.expected, field="--dt", value=e.value)
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
     except SimulationError as e:

@@ -176,6 +176,18 @@ def test_numeric_options_are_checked(tmp_path, monkeypatch, capsys, argv, option
     assert f"field {option}" in err and says in err, err
 
 
+@pytest.mark.parametrize("argv", [["ride", "m151a1", "BUMPS3", "--dt", "0.5"],
+                                  ["surface", "m151a1", "--terrain", "RAND100", "--dt", "0.5"]],
+                         ids=["ride", "surface"])
+def test_a_step_too_large_for_the_vehicle_names_the_option(tmp_path, monkeypatch, capsys,
+                                                           argv):
+    # 0.5 s is far past the jeep's RK4 limit (its fastest mode, 23 Hz: dt <= 6.8 ms).
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "field --dt = 0.5" in err and "fastest mode" in err, err
+
+
 def test_a_terrain_spacing_too_fine_to_bridge_is_refused_at_once(tmp_path, capsys):
     import time
 
