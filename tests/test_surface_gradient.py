@@ -164,6 +164,30 @@ def test_cli_surface_gradient_json(tmp_path, capsys):
     assert "wheel 1 damper rate[2]" not in c[0]["d_limit_speed_mph"]  # held: f(0) = 0
 
 
+def test_cli_dt_is_passed_to_the_surface_gradient(monkeypatch):
+    """``sensitivity --limit --dt`` hands the step to ``limit_speed_gradients`` (and the
+    chosen default without it); stubbed at the call, so no run is made.  The numbers at a
+    given step are checked in the slow test below and the fine-step test above."""
+    import ridejax.surface_gradient as sg
+
+    class Reached(Exception):
+        pass
+
+    steps = []
+
+    def stub(*a, **k):
+        steps.append(k["dt"])
+        raise Reached
+
+    monkeypatch.setattr(sg, "limit_speed_gradients", stub)
+    for extra in (["--dt", "0.002"], []):
+        with pytest.raises(Reached):
+            main(["sensitivity", "m151a1", "--terrain", "RAND500", "--speeds", "16:2:20",
+                  "--limit", "6W", *extra])
+    assert steps[0] == 0.002 and steps[1] in (None, DEFAULT_DT)
+
+
+@pytest.mark.slow
 def test_cli_dt_reaches_the_surface_gradient(tmp_path, capsys, monkeypatch):
     """``sensitivity --limit --dt``: the CLI's limit speed and derivatives are those of
     ``limit_speed_gradients(..., dt=...)`` called directly, and not the default step's.
