@@ -146,29 +146,35 @@ def kept(fun=None, *, once: bool = False):
         # trace (a gradient, a jitted caller) the program is inlined into that one.
         return eqx.filter_jit(fun, compiler_options=quick() if once and top else None)
 
-    @functools.wraps(fun)
-    def call(*args):
-        if _FOLDER[0] is None:
-            return jitted(top_level())(*args)
-        dyn, static = eqx.partition(args, eqx.is_array)
+    def loaded(args, is_leaf):
+        """``(programs or None, leaves)``: the exported program for ``args`` (loaded,
+        or exported and kept), jitted at top level (with the quick options when
+        ``once``) and nested; None under a trace or where it cannot be exported (the
+        plain path then)."""
+        dyn, static = eqx.partition(args, is_leaf)
         leaves, treedef = jax.tree.flatten(dyn)
-        if any(isinstance(x, jax.core.Tracer) for x in leaves):
-            return jitted(top_level())(*args)
+        if any(isinstance(x, jax.core.Tracer) for x in leaves):  # under a trace
+            return None, leaves
         # The dict key is cheap to build (hashable pieces); the file key (a digest of
         # their text and the source) only on a first call.
         fast = (fun, treedef, _hashable(static),
                 tuple((x.shape, x.dtype, _sharding_key(x)) for x in leaves))
-        run = _LOADED.get(fast)
-        if run is None:
-            key = _key(fun, static, treedef, leaves)
+        if fast not in _LOADED:
             try:
-                exp = _load_or_export(fun, key, static, treedef, leaves)
-                # Top level (with the quick options when ``once``) and nested, as jitted.
-                run = {top: jax.jit(exp.call, compiler_options=quick() if once and top
-                                    else None) for top in (True, False)}
-            except Exception:  # e.g. a tree jax.export cannot describe: the plain path
-                run = None
-            _LOADED[fast] = run
+                exp = _load_or_export(fun, _key(fun, static, treedef, leaves), static,
+                                      treedef, leaves)
+                _LOADED[fast] = {top: jax.jit(exp.call, compiler_options=quick()
+                                              if once and top else None)
+                                 for top in (True, False)}
+            except Exception:  # e.g. a tree jax.export cannot describe
+                _LOADED[fast] = None
+        return _LOADED[fast], leaves
+
+    @functools.wraps(fun)
+    def call(*args):
+        if _FOLDER[0] is None:
+            return jitted(top_level())(*args)
+        run, leaves = loaded(args, eqx.is_array)
         if run is None:
             return jitted(top_level())(*args)
         return run[top_level()](*leaves)
@@ -180,31 +186,16 @@ def kept(fun=None, *, once: bool = False):
         sharding): a later call with arrays of those shapes, dtypes and shardings finds
         the program compiled.  For a background thread (:mod:`ridejax._ahead`): XLA
         compiles without the GIL, so the caller's thread goes on meanwhile.  Only with
-        the cache folder set (else nothing is done: False); never raises for a program
-        that cannot be exported (False), like a call.
+        the cache folder set (else nothing is done: False); False for a program that
+        cannot be exported, as a call would then take the plain path.
         """
         if _FOLDER[0] is None:
             return False
-        dyn, static = eqx.partition(args, _array_or_spec)
-        leaves, treedef = jax.tree.flatten(dyn)
-        fast = (fun, treedef, _hashable(static),
-                tuple((x.shape, x.dtype, _sharding_key(x)) for x in leaves))
-        run = _LOADED.get(fast)
-        if run is None:
-            try:
-                exp = _load_or_export(fun, _key(fun, static, treedef, leaves), static,
-                                      treedef, leaves)
-            except Exception:
-                _LOADED[fast] = None
-                return False
-            run = {top: jax.jit(exp.call, compiler_options=quick() if once and top
-                                else None) for top in (True, False)}
-            _LOADED[fast] = run
+        run, leaves = loaded(args, _array_or_spec)
         if run is None:
             return False
-        specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=_named_sharding(x))
-                 for x in leaves]
-        run[True].lower(*specs).compile()
+        run[True].lower(*[jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=_named_sharding(x))
+                          for x in leaves]).compile()
         return True
 
     call.precompile = precompile
