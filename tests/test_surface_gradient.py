@@ -164,11 +164,9 @@ def test_cli_surface_gradient_json(tmp_path, capsys):
     assert "wheel 1 damper rate[2]" not in c[0]["d_limit_speed_mph"]  # held: f(0) = 0
 
 
-def test_cli_dt_is_passed_to_the_surface_gradient(monkeypatch):
-    """``sensitivity --limit --dt`` hands the step to ``limit_speed_gradients`` (and the
-    chosen default without it); stubbed at the call, so no run is made.  The numbers at a
-    given step are checked in the slow test below and the fine-step test above."""
-    import ridejax.surface_gradient as sg
+def _steps_handed_on(monkeypatch, owner, name, argv, dt):
+    """The ``dt`` the command hands to ``owner.name`` (stubbed: no run is made), with
+    ``--dt dt`` and without it."""
 
     class Reached(Exception):
         pass
@@ -179,11 +177,22 @@ def test_cli_dt_is_passed_to_the_surface_gradient(monkeypatch):
         steps.append(k["dt"])
         raise Reached
 
-    monkeypatch.setattr(sg, "limit_speed_gradients", stub)
-    for extra in (["--dt", "0.002"], []):
+    monkeypatch.setattr(owner, name, stub)
+    for extra in (["--dt", dt], []):
         with pytest.raises(Reached):
-            main(["sensitivity", "m151a1", "--terrain", "RAND500", "--speeds", "16:2:20",
-                  "--limit", "6W", *extra])
+            main([*argv, *extra])
+    return steps
+
+
+def test_cli_dt_is_passed_to_the_surface_gradient(monkeypatch):
+    """``sensitivity --limit --dt`` hands the step to ``limit_speed_gradients`` (and the
+    chosen default without it).  The numbers at a given step are checked in the slow
+    test below and the fine-step test above."""
+    import ridejax.surface_gradient as sg
+
+    steps = _steps_handed_on(monkeypatch, sg, "limit_speed_gradients",
+                             ["sensitivity", "m151a1", "--terrain", "RAND500", "--speeds",
+                              "16:2:20", "--limit", "6W"], "0.002")
     assert steps[0] == 0.002 and steps[1] in (None, DEFAULT_DT)
 
 
@@ -264,21 +273,9 @@ def test_cli_bad_dt_is_refused_naming_it(monkeypatch, capsys, mode, dt, says):
 
 
 def test_cli_dt_reaches_the_one_run_sensitivities(monkeypatch):
-    """The one-run form passes ``--dt`` on too (and 1 ms without it, as before); stubbed
-    at the call, so no run is made."""
+    """The one-run form passes ``--dt`` on too (and 1 ms without it, as before)."""
     import ridejax.tune
 
-    class Reached(Exception):
-        pass
-
-    steps = []
-
-    def stub(*a, **k):
-        steps.append(k["dt"])
-        raise Reached
-
-    monkeypatch.setattr(ridejax.tune, "sensitivities", stub)
-    for extra in (["--dt", "0.0005"], []):
-        with pytest.raises(Reached):
-            main(["sensitivity", "m151a1", "BUMPS3", *extra])
+    steps = _steps_handed_on(monkeypatch, ridejax.tune, "sensitivities",
+                             ["sensitivity", "m151a1", "BUMPS3"], "0.0005")
     assert steps == [5e-4, DEFAULT_DT]
