@@ -27,8 +27,16 @@ _RUNNING: list[threading.Thread] = []
 class Ahead:
     """A background compile (a thread); :meth:`join` waits for it, never raises."""
 
-    def __init__(self, thread: threading.Thread | None):
+    def __init__(self, thread: threading.Thread | None, traced: threading.Event | None = None):
         self._thread = thread
+        self._traced = traced
+
+    def wait_traced(self, timeout_s: float = 10.0) -> None:
+        """Wait until the kernel is traced and lowered (or the thread gave up), at most
+        ``timeout_s``: the two threads' traces share the GIL, so letting the kernel's go
+        first starts its XLA compile (the longest stretch) as early as it can start."""
+        if self._traced is not None:
+            self._traced.wait(timeout_s)
 
     def join(self) -> None:
         if self._thread is not None:
@@ -43,16 +51,20 @@ def start(make_plan) -> Ahead:
     arguments as the sweep that will follow (so the kernel compiled is that sweep's).
     """
 
+    traced = threading.Event()
+
     def work():
         try:
-            make_plan().precompile()
+            make_plan().precompile(lowered=traced.set)
         except Exception:  # noqa: S110 - speculative: the checks that follow say it
             pass
+        finally:
+            traced.set()
 
     thread = threading.Thread(target=work, name="ridejax-compile-ahead", daemon=True)
     _RUNNING[:] = [t for t in _RUNNING if t.is_alive()] + [thread]
     thread.start()
-    return Ahead(thread)
+    return Ahead(thread, traced)
 
 
 def busy() -> bool:

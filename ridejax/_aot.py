@@ -179,7 +179,7 @@ def kept(fun=None, *, once: bool = False):
             return jitted(top_level())(*args)
         return run[top_level()](*leaves)
 
-    def precompile(*args) -> bool:
+    def precompile(*args, lowered=None) -> bool:
         """Compile the top-level program for ``args`` now, without running it.
 
         ``args`` as for a call, any array given as a ``jax.ShapeDtypeStruct`` (with its
@@ -187,15 +187,20 @@ def kept(fun=None, *, once: bool = False):
         the program compiled.  For a background thread (:mod:`ridejax._ahead`): XLA
         compiles without the GIL, so the caller's thread goes on meanwhile.  Only with
         the cache folder set (else nothing is done: False); False for a program that
-        cannot be exported, as a call would then take the plain path.
+        cannot be exported, as a call would then take the plain path.  ``lowered``: called
+        (no argument) once the Python part (export, lowering) is done, before XLA's.
         """
         if _FOLDER[0] is None:
             return False
         run, leaves = loaded(args, _array_or_spec)
         if run is None:
             return False
-        run[True].lower(*[jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=_named_sharding(x))
-                          for x in leaves]).compile()
+        low = run[True].lower(*[jax.ShapeDtypeStruct(x.shape, x.dtype,
+                                                     sharding=_named_sharding(x))
+                                for x in leaves])
+        if lowered is not None:
+            lowered()
+        low.compile()
         return True
 
     call.precompile = precompile

@@ -292,14 +292,15 @@ class Plan:
                                            self._repl)
         return self._static_value
 
-    def precompile(self) -> bool:
+    def precompile(self, lowered=None) -> bool:
         """Compile the kernel that :meth:`evaluate` will call, without running it.
 
         Needs no static solve (its result enters the kernel as data: only its shape is
         used here), so a caller may run this in a background thread while the vehicle
         is checked (:mod:`ridejax._ahead`); the first chunk then finds the kernel
         compiled.  Only for the default metrics with the cache folder set; False where
-        nothing was compiled.
+        nothing was compiled.  ``lowered``: called once the kernel is traced and lowered
+        (before XLA compiles it).
         """
         if not self.runtime_steps:
             return False
@@ -314,7 +315,7 @@ class Plan:
         steps = spec(np.int32(0), self._repl)
         static = (spec(np.zeros(n_dof(self.vehicle)), self._repl), spec(np.float64(0), self._repl))
         return streaming_kernel.precompile(self._vehicle, roads, speeds, steps, self.dt,
-                                           self.smoothing, static)
+                                           self.smoothing, static, lowered=lowered)
 
     def _chunk(self, sel, speeds_ftps, n):
         """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``."""

@@ -448,6 +448,7 @@ def run(args) -> int:
     # The terrain grid's kernel compiles on the second core while the vehicle is checked
     # (ridejax._ahead: speculative, joined before the grid; changes no number).
     ahead = _compile_ahead(args, vehicle, specs)
+    ahead.wait_traced()  # its trace first: its XLA compile is the longest stretch
     check_vehicle(vehicle, vehicle_file(args.vehicle))
     dt = args.dt
     speeds = parse_speeds(args.speeds, "--speeds")
