@@ -374,9 +374,9 @@ def _compile_ahead(args, vehicle, specs):
             warnings.simplefilter("ignore")
             terrains = [load_terrain(f) for s in specs for f in (terrain_files(s) or [s])]
             speeds = parse_speeds(args.speeds, "--speeds")
+            dt = checked_step(vehicle, terrains, args.dt, validate=False)
     except Exception:
         return _ahead.Ahead(None)
-    dt = checked_step(vehicle, terrains, args.dt, validate=False)
     return _ahead.start(lambda: surface_plan(
         vehicle, terrains, speeds, dt=dt, chunk_size=args.chunk_size,
         memory_mb=args.memory_mb))
