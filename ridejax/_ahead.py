@@ -1,4 +1,4 @@
-"""Compiling a surface's kernel in a background thread while the vehicle is checked.
+"""Compiling a command's kernel in a background thread while the vehicle is checked.
 
 A first ``ridejax surface`` process spends its seconds in three serial stretches: the
 vehicle's checks (the static solve, traced and compiled), the sweep kernel's trace and
@@ -44,18 +44,20 @@ class Ahead:
             self._thread = None
 
 
-def start(make_plan) -> Ahead:
-    """Run ``make_plan().precompile()`` in a daemon thread; exceptions there are dropped.
+def start(precompile) -> Ahead:
+    """Run ``precompile(lowered)`` in a daemon thread; exceptions there are dropped.
 
-    ``make_plan``: a callable returning a :class:`ridejax.sweep.Plan` made with the same
-    arguments as the sweep that will follow (so the kernel compiled is that sweep's).
+    ``precompile``: compiles the programs the command will run, with the arguments it
+    will give them (``lambda lowered: plan.precompile(lowered=lowered)`` for a
+    :class:`ridejax.sweep.Plan` made as the sweep's), calling ``lowered()`` when its
+    Python part is done.
     """
 
     traced = threading.Event()
 
     def work():
         try:
-            make_plan().precompile(lowered=traced.set)
+            precompile(traced.set)
         except Exception:  # noqa: S110 - speculative: the checks that follow say it
             pass
         finally:

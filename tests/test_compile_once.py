@@ -198,7 +198,7 @@ def test_a_kernel_compiled_ahead_is_the_one_the_grid_runs(tmp_path):
         plan = surface_plan(VEH, ters, speeds, dt=1e-3, chunk_size=3)
         plan._static  # noqa: B018 - the static solve first: only the kernel is counted
         before = sw.trace_count()
-        _ahead.start(lambda: plan).join()
+        _ahead.start(lambda lowered: plan.precompile(lowered=lowered)).join()
         assert sw.trace_count() == before + 1  # traced (exported) on the thread
         ti, v = np.repeat([0, 1], 3), np.tile(speeds, 2) * MPH
         out, n = _compiles(lambda: plan.evaluate(ti, v))

@@ -377,9 +377,9 @@ def _compile_ahead(args, vehicle, specs):
             dt = checked_step(vehicle, terrains, args.dt, validate=False)
     except Exception:
         return _ahead.Ahead(None)
-    return _ahead.start(lambda: surface_plan(
+    return _ahead.start(lambda lowered: surface_plan(
         vehicle, terrains, speeds, dt=dt, chunk_size=args.chunk_size,
-        memory_mb=args.memory_mb))
+        memory_mb=args.memory_mb).precompile(lowered=lowered))
 
 
 def run(args) -> int:
