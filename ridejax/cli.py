@@ -277,15 +277,11 @@ def entry() -> None:
     except BrokenPipeError:
         _quiet_stdout()
         status = 141
-    if status not in (0, 130) and _joined():
+    if status not in (0, 130) and (_joined() or _compiling_ahead()):
         # A --distributed run that failed: JAX's exit would wait for the other processes
-        # at a shutdown barrier (one of them may be dead); everything is said: leave.
-        with contextlib.suppress(Exception):
-            sys.stderr.flush()
-        os._exit(status)
-    if status not in (0, 130) and _compiling_ahead():
-        # A command that failed while its kernel still compiles on a background thread
-        # (ridejax._ahead): the teardown would free XLA's runtime under that thread.
+        # at a shutdown barrier (one of them may be dead).  A command that failed while
+        # its kernel still compiles on a background thread (ridejax._ahead): the teardown
+        # would free XLA's runtime under that thread.  Everything is said: leave.
         with contextlib.suppress(Exception):
             sys.stderr.flush()
         os._exit(status)

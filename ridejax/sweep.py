@@ -48,6 +48,7 @@ progress, the grid) and also holds its public names.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
@@ -280,17 +281,13 @@ class Plan:
         self._repl = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
         self._vehicle = jax.tree.map(lambda x: jax.device_put(x, self._repl)
                                      if eqx.is_array(x) else x, physics_only(vehicle))
-        self._static_value = None  # the static solve, at the first chunk (lazy: below)
         self._host = jax.tree.map(np.asarray, self.stacked)
 
-    @property
+    @functools.cached_property
     def _static(self):
         # Solved when first needed rather than here, so that a plan can be made (and its
         # kernel compiled, :meth:`precompile`) while the vehicle is still being checked.
-        if self._static_value is None:
-            self._static_value = static_of(physics_only(self.vehicle), self.smoothing,
-                                           self._repl)
-        return self._static_value
+        return static_of(physics_only(self.vehicle), self.smoothing, self._repl)
 
     def precompile(self, lowered=None) -> bool:
         """Compile the kernel that :meth:`evaluate` will call, without running it.
@@ -305,15 +302,16 @@ class Plan:
         if not self.runtime_steps:
             return False
 
-        def spec(x, sharding):
-            return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=sharding)
+        def spec(shape, dtype, sharding):
+            return jax.ShapeDtypeStruct(shape, np.dtype(dtype), sharding=sharding)
 
         c = self.chunk_size
-        roads = jax.tree.map(lambda x: jax.ShapeDtypeStruct((c, *x.shape[1:]), x.dtype,
-                                                            sharding=self._shard), self._host)
-        speeds = spec(np.zeros(c), self._shard)
-        steps = spec(np.int32(0), self._repl)
-        static = (spec(np.zeros(n_dof(self.vehicle)), self._repl), spec(np.float64(0), self._repl))
+        roads = jax.tree.map(lambda x: spec((c, *x.shape[1:]), x.dtype, self._shard),
+                             self._host)
+        speeds = spec((c,), np.float64, self._shard)
+        steps = spec((), np.int32, self._repl)
+        static = (spec((n_dof(self.vehicle),), np.float64, self._repl),
+                  spec((), np.float64, self._repl))
         return streaming_kernel.precompile(self._vehicle, roads, speeds, steps, self.dt,
                                            self.smoothing, static, lowered=lowered)
 

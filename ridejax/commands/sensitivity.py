@@ -183,23 +183,18 @@ def run(args) -> int:
 
 def _check_dt(vehicle, dt) -> None:
     """A ``--dt`` given (already a finite number > 0) checked against the vehicle's
-    fastest mode (:func:`ridejax.validate.choose_time_step`, the check ``ride`` makes),
-    its refusal naming ``--dt``: a step too large for RK4 is bad input, not a run."""
+    fastest mode (:func:`ridejax.validate.choose_time_step`, the check ``ride`` makes)
+    before anything runs: a step too large for RK4 is bad input, not a run (its refusal
+    names ``dt``, which ``ridejax.cli.main`` reports as ``--dt``, as for every command)."""
     if dt is None:
         return
     import warnings
 
-    from ..errors import InputError
     from ..validate import choose_time_step
 
-    try:
-        with warnings.catch_warnings():  # the run itself warns about the vehicle
-            warnings.simplefilter("ignore")
-            choose_time_step(vehicle, float(dt))
-    except InputError as e:
-        if e.field != "dt":
-            raise
-        raise InputError(e.expected, field="--dt", value=dt) from None
+    with warnings.catch_warnings():  # the run itself warns about the vehicle
+        warnings.simplefilter("ignore")
+        choose_time_step(vehicle, float(dt))
 
 
 def _parse_limit(text: str) -> float:
