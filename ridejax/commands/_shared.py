@@ -200,6 +200,13 @@ def speeds(text: str, option: str = "--speeds"):
     return parse_speeds(s, option)
 
 
+def speeds_fit(vehicle, terrain, speeds_mph, dt, option: str, *, where: str = "") -> None:
+    """:func:`run_steps` of the slowest and the fastest run of a speed list over
+    ``terrain`` (every run between them is within both bounds)."""
+    for v in (min(speeds_mph), max(speeds_mph)):
+        run_steps(vehicle, terrain, float(v), dt, option, where=where)
+
+
 def run_steps(vehicle, terrain, speed_mph: float, dt, option: str, *,
               where: str = "") -> int:
     """Steps of one run, refused outside [:data:`MIN_RUN_STEPS`, :data:`MAX_RUN_STEPS`].

@@ -218,7 +218,7 @@ def _run_surface(args, vehicle) -> int:
     from ..speed_limit import REACHED
     from ..surface_gradient import limit_speed_gradients
     from ..sweep import parse_speeds
-    from ._shared import load_terrain, run_steps
+    from ._shared import load_terrain, speeds_fit
 
     if args.terrain is not None:
         raise InputError("the courses as --terrain (repeatable) with --limit, not a "
@@ -229,8 +229,7 @@ def _run_surface(args, vehicle) -> int:
     speeds = parse_speeds(args.speeds or "2:1:31", "--speeds")
     terrains = [load_terrain(t) for t in args.terrains]
     for t in terrains:  # as ``ridejax surface``: the grid's runs fit, at the step asked
-        for v in (speeds.min(), speeds.max()):
-            run_steps(vehicle, t, float(v), args.dt, "--speeds", where=t.name or t.label)
+        speeds_fit(vehicle, t, speeds, args.dt, "--speeds", where=t.name or t.label)
     res = limit_speed_gradients(vehicle, terrains, speeds, limit_w=limit, dt=args.dt)
     if args.json:
         print(json.dumps(res.to_json(), indent=2))

@@ -394,7 +394,7 @@ def run(args) -> int:
     from ..errors import InputError
     from ..speed_limit import bad_runs, obstacle_surface, speed_limit_surface
     from ..sweep import SweepInterrupted
-    from ._shared import check_vehicle, load_vehicle, number, run_steps
+    from ._shared import check_vehicle, load_vehicle, number, speeds_fit
     from ._shared import speeds as parse_speeds
 
     t0 = time.perf_counter()
@@ -460,21 +460,18 @@ def run(args) -> int:
     terrains = (None if args.no_terrains or rms is not None
                 else resolve_terrains(args.terrain or ["random"], vehicle))
     for t in terrains or []:
-        for v in (speeds.min(), speeds.max()):
-            run_steps(vehicle, t, float(v), dt, "--speeds", where=t.name or t.label)
+        speeds_fit(vehicle, t, speeds, dt, "--speeds", where=t.name or t.label)
     if rms is not None:
         from ..roughness import random_profile
 
         course = random_profile(float(rms[0][0]), seed=0, n_points=rms[4])  # all this long
-        for v in (speeds.min(), speeds.max()):
-            run_steps(vehicle, course, float(v), dt, "--speeds", where="the random courses")
+        speeds_fit(vehicle, course, speeds, dt, "--speeds", where="the random courses")
     if heights is not None:
         from ..speed_limit import obstacle_terrain
 
         for h in heights:
-            for v in (ospeeds.min(), ospeeds.max()):
-                run_steps(vehicle, obstacle_terrain(h), float(v), dt, "--obstacle-speeds"
-                          if args.obstacle_speeds else "--speeds", where=f"the {h:g}-in obstacle")
+            speeds_fit(vehicle, obstacle_terrain(h), ospeeds, dt, "--obstacle-speeds"
+                       if args.obstacle_speeds else "--speeds", where=f"the {h:g}-in obstacle")
     # Where the run is, for an honest message on Ctrl-C: setting up a grid (bridging,
     # validation, before its first chunk), running it, or refining its crossings.
     phase = {"what": "terrain", "stage": "setup"}
