@@ -152,9 +152,31 @@ def run_length(vehicle: Vehicle, terrain: Terrain | Road, speed) -> Array:
     return (terrain.length + vehicle.wheelbase + 2.0 * LEAD_FT) / speed
 
 
+def _traced_once(pveh, ref, ops, arrays):
+    """:func:`~ridejax.dynamics.forces_given_trig` of this vehicle as ``f(q, v, road, trig)``,
+    behind one ``jax.jit``.
+
+    An RK4 step evaluates the forces four times; a jitted function is traced once for
+    the four (and, under ``vmap``, batched once) where the plain one is traced four
+    times: the batched kernel's trace 0.47 -> 0.38 s.  XLA inlines the call, so the
+    compiled step is the same.
+    """
+    return jax.jit(lambda q, v, r, trig: forces_given_trig(q, v, r, pveh, ref, ops, trig,
+                                                           arrays))
+
+
+def run_seconds(vehicle: Vehicle, terrain: Terrain | Road, speed) -> float:
+    """:func:`run_length` of concrete values as a host float, s (eager checks and step
+    counts): the same IEEE operations in the same order, without the eager jax
+    operations, which compile a program each in a new process (~25 ms apiece)."""
+    num = np.float64(float(terrain.length) + float(vehicle.wheelbase) + 2.0 * LEAD_FT)
+    with np.errstate(divide="ignore", invalid="ignore"):  # speed 0: inf, as run_length
+        return float(num / np.float64(float(speed)))
+
+
 def steps_for(vehicle: Vehicle, terrain: Terrain | Road, speed, dt: float = DEFAULT_DT) -> int:
     """Number of samples that cover a run (eager): ``floor(T / dt) + 1``."""
-    t = float(run_length(vehicle, terrain, speed))
+    t = run_seconds(vehicle, terrain, speed)
     return int(math.floor(t / dt + 1e-9)) + 1
 
 
@@ -433,7 +455,7 @@ def _simulate_eager(vehicle, road, speed, dt, n_steps, smoothing, save) -> Traje
     out = jax.tree.map(lambda *xs: jax.device_put(np.concatenate([np.asarray(x) for x in xs])[:n]),
                        *parts)
     ts = np.arange(n) * dt
-    length = float(run_length(vehicle, road, speed))
+    length = run_seconds(vehicle, road, speed)
     q = v = acc = road_h = None
     if save == "driver":
         driver = out
@@ -538,9 +560,11 @@ def setup_run(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothin
     def make_arrays_step():
         # The same RK4 step as make_step's, on (ndof,) arrays: every update is one
         # array operation whatever the wheel count (elementwise, the same arithmetic).
+        forces = _traced_once(pveh, ref, ops, arrays)
+
         def accel(q, v, r, trig=None):
             trig = pitch_trig(q, pveh, ops) if trig is None else trig
-            return forces_given_trig(q, v, r, pveh, ref, ops, trig, arrays) * inv_m
+            return forces(q, v, r, trig) * inv_m
 
         def stage(q, v):
             qv = jax.lax.optimization_barrier(jnp.concatenate([q, v]))  # JaxOps.group
@@ -569,9 +593,11 @@ def setup_run(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothin
         # The RK4 step over the prepared vehicle ``pveh`` (the discrete adjoint of
         # ridejax.adjoint rebuilds it from its own curve inputs).  ``stages=True``
         # also returns the stage states and the roads each stage saw.
+        forces = _traced_once(pveh, ref, ops, arrays)
+
         def accel(q, v, r, trig=None):
             trig = pitch_trig(q, pveh, ops) if trig is None else trig
-            return unstack(forces_given_trig(q, v, r, pveh, ref, ops, trig, arrays) * inv_m)
+            return unstack(forces(q, v, r, trig) * inv_m)
 
         def axpy(y, x, h):
             return tuple(yi + h * xi for yi, xi in zip(y, x, strict=True))

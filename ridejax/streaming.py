@@ -219,12 +219,26 @@ def metrics_run(vehicle, road, speed, dt, n_steps, smoothing, checkpoint=False,
 
     init = (run.carry, meter.init())
     if dynamic:
-        _, acc = jax.lax.fori_loop(0, jnp.asarray(n_steps, jnp.int32), body, init)
+        _, acc = jax.lax.fori_loop(0, jnp.asarray(n_steps, jnp.int32), body,
+                                   _varying_like(init, speed))
     else:
         step = jax.checkpoint(body) if checkpoint else body
         (_, acc), _ = jax.lax.scan(lambda c, k: (step(k, c), None), init,
                                    jnp.arange(run.n_steps))
     return meter.finish(acc)
+
+
+def _varying_like(tree, x):
+    """``tree``, every leaf made to depend on ``x`` (the same values, bit for bit).
+
+    Under ``vmap`` (the batched kernels) a ``while`` loop's body is batched once per pass
+    until the set of batched carry entries stops growing: the zeros a run starts from
+    (velocities, filter states) are batched only after the first step, which costs a
+    second pass over the body's ~1 000 operations (0.13 s of the kernel's 0.6 s trace).
+    A carry that depends on the run's speed from the start settles in one pass.
+    """
+    same = jnp.asarray(x) == jnp.asarray(x)  # True, and batched when x is
+    return jax.tree.map(lambda a: jnp.where(same, a, a), tree)
 
 
 @kept

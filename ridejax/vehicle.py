@@ -210,18 +210,29 @@ class Vehicle(eqx.Module):
     @property
     def unsprung_weight(self) -> Array:
         """Unsprung weight of the whole vehicle, lb (twice one side's wheel weights)."""
-        return 2.0 * sum(w.weight for w in self.wheels)
+        weights = [w.weight for w in self.wheels]
+        if any(isinstance(x, jax.core.Tracer) for x in weights):
+            return 2.0 * sum(weights)
+        return jnp.asarray(2.0 * sum(float(x) for x in weights))  # on the host, as wheel_x
 
     @property
     def wheel_x(self) -> Float[Array, " N"]:
         """Wheel positions from the CG, ``(N,)`` ft, positive forward."""
-        return jnp.stack([w.x for w in self.wheels])
+        xs = [w.x for w in self.wheels]
+        if any(isinstance(x, jax.core.Tracer) for x in xs):
+            return jnp.stack(xs)
+        # Concrete ones on the host: eager jax operations compile a program each per
+        # process (~25 ms apiece, on the path of a cold ``ridejax surface``).
+        return jnp.asarray(np.stack([np.asarray(x, float) for x in xs]))
 
     @property
     def wheelbase(self) -> Array:
         """Distance from the front to the rear wheel, ft."""
         x = self.wheel_x
-        return jnp.max(x) - jnp.min(x)
+        if isinstance(x, jax.core.Tracer):
+            return jnp.max(x) - jnp.min(x)
+        x = np.asarray(x)
+        return jnp.asarray(np.max(x) - np.min(x))
 
     def tandem_of(self, i: int) -> tuple[int, int] | None:
         """``(tandem index, +1 front / -1 rear)`` for wheel ``i``, or None."""

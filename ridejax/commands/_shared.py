@@ -217,11 +217,11 @@ def run_steps(vehicle, terrain, speed_mph: float, dt, option: str, *,
     import math
 
     from ..errors import InputError
-    from ..integrate import DEFAULT_DT, run_length
+    from ..integrate import DEFAULT_DT, run_seconds
     from ..units import MPH
 
     step = DEFAULT_DT if dt is None else float(dt)
-    t = float(run_length(vehicle, terrain, float(speed_mph) * MPH))
+    t = run_seconds(vehicle, terrain, float(speed_mph) * MPH)
     n = math.floor(t / step + 1e-9) + 1 if math.isfinite(t) else math.inf
     on = f" over {where}" if where else ""
     if n < MIN_RUN_STEPS:
