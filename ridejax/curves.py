@@ -82,6 +82,16 @@ def smooth_step(u: ArrayLike, width: float) -> Array:
     return jnp.clip((u + w) / (2.0 * w), 0.0, 1.0)
 
 
+def _float_array(a, ndmin: int):
+    """``a`` as a float64 array of at least ``ndmin`` dimensions: made on the host and put
+    on the device when concrete (an eager ``jnp`` conversion compiles a program per
+    shape in a new process: ~0.2 s of reading a vehicle file), traced otherwise."""
+    if isinstance(a, jax.core.Tracer):
+        a = jnp.asarray(a, dtype=float)
+        return jnp.atleast_1d(a) if ndmin else a
+    return jax.device_put(np.array(a, dtype=np.float64, ndmin=ndmin))
+
+
 class PiecewiseLinear(eqx.Module):
     """A continuous piecewise-linear curve in breakpoint form.
 
@@ -106,10 +116,10 @@ class PiecewiseLinear(eqx.Module):
     last_end: float = eqx.field(static=True, default=_CARD_LAST_END)
 
     def __init__(self, x, y, slope_lo, slope_hi=None, *, n_segments=None, last_end=_CARD_LAST_END):
-        self.x = jnp.atleast_1d(jnp.asarray(x, dtype=float))
-        self.y = jnp.atleast_1d(jnp.asarray(y, dtype=float))
-        self.slope_lo = jnp.asarray(slope_lo, dtype=float)
-        self.slope_hi = jnp.asarray(slope_lo if slope_hi is None else slope_hi, dtype=float)
+        self.x = _float_array(x, 1)
+        self.y = _float_array(y, 1)
+        self.slope_lo = _float_array(slope_lo, 0)
+        self.slope_hi = _float_array(slope_lo if slope_hi is None else slope_hi, 0)
         k = self.x.shape[0]
         if n_segments is None:
             n_segments = 1 if slope_hi is None and k == 1 else k + 1

@@ -89,14 +89,14 @@ class Terrain(eqx.Module):
         if isinstance(self.spacing, jax.core.Tracer):
             return (self.n_points - 1) * self.spacing
         # A concrete one on the host: an eager jax product compiles a program per process.
-        return jnp.asarray((self.n_points - 1) * np.asarray(self.spacing))
+        return jax.device_put((self.n_points - 1) * np.asarray(self.spacing))
 
     @property
     def distance(self) -> Float[Array, " n"]:
         """Distance of each point from the first, ft."""
         if isinstance(self.spacing, jax.core.Tracer):
             return jnp.arange(self.n_points) * self.spacing
-        return jnp.asarray(np.arange(self.n_points) * np.asarray(self.spacing))
+        return jax.device_put(np.arange(self.n_points) * np.asarray(self.spacing))
 
     def rms_in(self) -> float:
         """RMS roughness in inches (see :func:`rms_roughness_in`)."""

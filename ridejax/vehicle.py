@@ -213,7 +213,7 @@ class Vehicle(eqx.Module):
         weights = [w.weight for w in self.wheels]
         if any(isinstance(x, jax.core.Tracer) for x in weights):
             return 2.0 * sum(weights)
-        return jnp.asarray(2.0 * sum(float(x) for x in weights))  # on the host, as wheel_x
+        return jax.device_put(np.float64(2.0 * sum(float(x) for x in weights)))  # as wheel_x
 
     @property
     def wheel_x(self) -> Float[Array, " N"]:
@@ -223,7 +223,7 @@ class Vehicle(eqx.Module):
             return jnp.stack(xs)
         # Concrete ones on the host: eager jax operations compile a program each per
         # process (~25 ms apiece, on the path of a cold ``ridejax surface``).
-        return jnp.asarray(np.stack([np.asarray(x, float) for x in xs]))
+        return jax.device_put(np.stack([np.asarray(x, float) for x in xs]))
 
     @property
     def wheelbase(self) -> Array:
@@ -232,7 +232,7 @@ class Vehicle(eqx.Module):
         if isinstance(x, jax.core.Tracer):
             return jnp.max(x) - jnp.min(x)
         x = np.asarray(x)
-        return jnp.asarray(np.max(x) - np.min(x))
+        return jax.device_put(np.max(x) - np.min(x))
 
     def tandem_of(self, i: int) -> tuple[int, int] | None:
         """``(tandem index, +1 front / -1 rear)`` for wheel ``i``, or None."""

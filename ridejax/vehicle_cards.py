@@ -12,7 +12,7 @@ import os
 import re
 from pathlib import Path
 
-import jax.numpy as jnp
+import jax
 import numpy as np
 
 from ._columns import (
@@ -61,7 +61,8 @@ def _require(ok: bool, deck: Deck, expected: str, card: int, cols, field: str, v
 
 
 def _a(v: float):
-    return jnp.asarray(v, dtype=float)
+    # Put, not converted: an eager jnp conversion compiles a program in a new process.
+    return jax.device_put(np.float64(v))
 
 
 def _plain(v):
