@@ -54,9 +54,8 @@ band is 5.6 % lower: with ``dP/dp`` at ``v*`` 1.7 % above the power added per un
 of step averaged over the two re-solved speeds, the course's -4 %.  At a step that
 resolves those crossings, ``dt=2.5e-4`` for both the rule and the re-solves, the two
 agree to 2 % on both test courses (3.2e-3 and 7.3e-3 on the 80 ft one;
-``tests/test_surface_gradient.py``): for a decision that rests on a short course's
-limit-speed derivative, pass that step (``dt=2.5e-4``; on the command line
-``ridejax sensitivity ... --limit 6W --dt 0.00025``).
+``tests/test_surface_gradient.py``), so that is the default step of
+:func:`limit_speed_gradients` (:data:`GRADIENT_DT`; ``dt=1e-3`` gives the 1 ms model's).
 
 Courses whose power stays below the limit over the speed range are ``"not reached"``;
 those at the limit already at the lowest speed ``"reached below the lowest speed"``;
@@ -84,6 +83,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import objectives
+from .crossings import checked_step
 from .design import DesignSpace
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
@@ -104,7 +104,7 @@ from .units import MPH
 from .vehicle import Vehicle
 
 __all__ = ["SurfaceGradient", "limit_speed_gradients", "obstacle_speed_gradients",
-           "DEFAULT_SPEED_STEP"]
+           "DEFAULT_SPEED_STEP", "GRADIENT_DT", "gradient_step"]
 
 DEFAULT_SPEED_STEP = 2e-3
 """Relative half-width of the secant for ``dP/dv`` (as
@@ -207,6 +207,27 @@ class SurfaceGradient:
             "courses": courses,
         }
 
+
+GRADIENT_DT = 2.5e-4
+"""The default step of :func:`limit_speed_gradients`, s (unless the vehicle's own,
+:func:`ridejax.validate.choose_time_step`, is finer).
+
+At 1 ms RK4 does not resolve the tires' contact blends crossed inside one step: the
+absorbed power is rough in the design parameters below the scale of a typical change,
+and the limit-speed derivative misses re-solved limits of perturbed vehicles by 2-7 %
+on short courses (and the 1 ms derivatives differ from the 0.25 ms ones by up to 3 % on
+the shipped 401-ft courses: RAND400 2.9 %, RAND500 0.7 %).  At 0.25 ms the two agree to
+2 % (``tests/test_surface_gradient.py``).  Its cost is small beside compiling: the
+command over the ten shipped courses took 19.0 s against 19.1 s at 1 ms (memory 733
+against 656 MB).  Its limit speeds are that step's: within ~6e-3 mph of a 1 ms
+surface's on the shipped courses (``ridejax surface --dt 0.00025`` prints the same)."""
+
+
+def gradient_step(vehicle: Vehicle, terrains: Sequence[Terrain], dt=None) -> float:
+    """The step, s, a surface gradient runs at: ``dt`` checked as ``ridejax.run.ride``
+    checks it, or, for None, the finer of :data:`GRADIENT_DT` and the vehicle's own."""
+    step = checked_step(vehicle, terrains, dt, validate=True)
+    return step if dt is not None else min(step, GRADIENT_DT)
 
 def _figure(veh, road, speed, peak, n_steps, dt, smoothing):
     """The figure a crossing is of: the driver's true peak g where ``peak`` (the 2.5 g
@@ -338,9 +359,9 @@ def limit_speed_gradients(
         space: the design variables (default: every spring and damper breakpoint and
             end slope, less what validation pins, as ``ridejax sensitivity``).
         smoothing: the model, for the surface and its gradient (default smoothed).
-        dt: step, s, of the surface and of its gradient (None: chosen as
-            :func:`ridejax.run.ride` does, 1 ms for ordinary vehicles; on a short course
-            pass ``2.5e-4``, which resolves the contact events, at 4x the steps per run).
+        dt: step, s, of the surface and of its gradient (None: :data:`GRADIENT_DT`,
+            0.25 ms, which resolves the tires' contact events, or the vehicle's own
+            step where that is finer: :func:`gradient_step`).
         speed_step: relative half-width of the ``dP/dv`` secant.
         xtol_mph: refinement tolerance of the limiting speeds, mph.
         progress: a progress bar for the surface's sweep.
@@ -363,6 +384,7 @@ def limit_speed_gradients(
     _check_step(speed_step)
     if space is None:
         space = DesignSpace.of(vehicle, vary=("spring", "damper"))
+    dt = gradient_step(vehicle, terrains, dt)
     surf = speed_limit_surface(vehicle, terrains, speeds_mph, limit_w=limit_w,
                                smoothing=smoothing, dt=dt, xtol_mph=xtol_mph,
                                progress=progress)

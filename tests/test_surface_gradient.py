@@ -23,7 +23,9 @@ re-solved speeds on the continuous form's, and each side samples the staircase a
 own speeds.  On the 60 ft course that sampling spreads the rule by about 2 % (sliding
 its band's centre over ``v* (1 +/- 4e-4)``) and the differences by up to 2.6 % (steps
 of h/2 to 2h); on the 80 ft course by 2.8-4.7 % and up to 7.5 % (measured 2026-12-18,
-see :mod:`ridejax.surface_gradient`), more than the 2 % asked, hence its xfail.
+see :mod:`ridejax.surface_gradient`), more than the 2 % asked, hence its xfail at 1 ms.
+That spread is the 1 ms step's: at 0.25 ms (``GRADIENT_DT``, the default step of the
+surface gradient since 2026-12-18) both courses meet 2 %.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from ridejax.errors import InputError
 from ridejax.integrate import DEFAULT_DT, make_road, steps_for
 from ridejax.roughness import random_profile
 from ridejax.speed_limit import NOT_REACHED, REACHED, solve_limit_speed
-from ridejax.surface_gradient import limit_speed_gradients
+from ridejax.surface_gradient import GRADIENT_DT, limit_speed_gradients
 from ridejax.units import MPH
 
 
@@ -84,12 +86,12 @@ def _surface(dt=None):
 
 @pytest.fixture(scope="module")
 def surface():
-    return _surface()
+    return _surface()  # the default step: GRADIENT_DT
 
 
 @pytest.fixture(scope="module")
-def fine_surface():
-    return _surface(FINE_DT)
+def coarse_surface():
+    return _surface(DEFAULT_DT)
 
 
 @pytest.mark.slow
@@ -101,26 +103,29 @@ def test_surface_gradient_statuses(surface):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("i", [0, pytest.param(1, marks=pytest.mark.xfail(
-    strict=False, reason="not met: on the 80 ft course P(v) and dP/dp are rough below the "
-    "secant's scale, so rule and re-solved differences each spread by several % (the "
-    "differences by up to 7.5 % between h/2, h and 2h); measured -1.9e-2 (front damper "
-    "compression force) and -4.0e-2 (rear spring force) against the 2 % asked; dP/dp "
-    "averaged over the secant's ends gives -1.6e-2 and -5.6e-2; the cause is the 1 ms step "
-    "(the same check at FINE_DT passes, below)"))])
+@pytest.mark.parametrize("i", [0, 1])
 def test_surface_gradient_matches_re_solved_limits_of_perturbed_vehicles(surface, i):
-    """Measured (2026-12-18): course 1 -3.5e-4 and +9.1e-3; course 2 -1.9e-2, -4.0e-2."""
-    _check_against_re_solved(surface, i, dt=None)
+    """At the default step (``GRADIENT_DT``, 0.25 ms: it resolves the contact events these
+    runs cross) the rule meets 2 % on both courses (measured 2026-12-18: course 1 +2.1e-3
+    and -4.8e-5, course 2 -3.2e-3 and -7.3e-3; at 0.5 ms course 2 passes and course 1's
+    damper gives -2.6e-2)."""
+    assert surface[2].dt == GRADIENT_DT == FINE_DT
+    _check_against_re_solved(surface, i, dt=GRADIENT_DT)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("i", [0, 1])
-def test_surface_gradient_at_a_step_that_resolves_the_contacts(fine_surface, i):
-    """The same check with both sides at ``FINE_DT``: the rule meets 2 % on both courses
-    (measured 2026-12-18: course 1 +2.1e-3 and -4.8e-5, course 2 -3.2e-3 and -7.3e-3;
-    at 0.5 ms course 2 passes and course 1's damper gives -2.6e-2), so what the 1 ms
-    case misses is the model's time discretisation, not the rule."""
-    _check_against_re_solved(fine_surface, i, dt=FINE_DT)
+@pytest.mark.parametrize("i", [0, pytest.param(1, marks=pytest.mark.xfail(
+    strict=False, reason="not met at 1 ms, why the default step is 0.25 ms: on the 80 ft "
+    "course P(v) and dP/dp are rough below the secant's scale, so rule and re-solved "
+    "differences each spread by several % (the differences by up to 7.5 % between h/2, h "
+    "and 2h); measured -1.9e-2 (front damper compression force) and -4.0e-2 (rear spring "
+    "force) against the 2 % asked; dP/dp averaged over the secant's ends gives -1.6e-2 and "
+    "-5.6e-2"))])
+def test_surface_gradient_at_1_ms(coarse_surface, i):
+    """The same check with both sides at 1 ms (``dt=1e-3``, the ride's step): measured
+    (2026-12-18) course 1 -3.5e-4 and +9.1e-3; course 2 -1.9e-2, -4.0e-2."""
+    assert coarse_surface[2].dt == DEFAULT_DT
+    _check_against_re_solved(coarse_surface, i, dt=DEFAULT_DT)
 
 
 def _check_against_re_solved(surface, i, dt):
@@ -129,7 +134,7 @@ def _check_against_re_solved(surface, i, dt):
     p0 = np.asarray(space.vector(veh), float)
     typ = g.typical_change
     # One kernel for the course's re-solves: the same n_steps throughout.
-    step = DEFAULT_DT if dt is None else dt
+    step = dt
     n = steps_for(veh, make_road(veh, courses[i]), (g.speed_mph[i] - 1.0) * MPH, step)
     for name in ("wheel 1 damper force[3]", "wheel 2 spring force[2]"):
         j = space.names.index(name)
@@ -185,15 +190,38 @@ def _steps_handed_on(monkeypatch, owner, name, argv, dt):
 
 
 def test_cli_dt_is_passed_to_the_surface_gradient(monkeypatch):
-    """``sensitivity --limit --dt`` hands the step to ``limit_speed_gradients`` (and the
-    chosen default without it).  The numbers at a given step are checked in the slow
-    test below and the fine-step test above."""
+    """``sensitivity --limit --dt`` hands the step to ``limit_speed_gradients``, and
+    without ``--dt`` the gradient's default, 0.25 ms.  The numbers at a given step are
+    checked in the slow tests."""
     import ridejax.surface_gradient as sg
 
     steps = _steps_handed_on(monkeypatch, sg, "limit_speed_gradients",
                              ["sensitivity", "m151a1", "--terrain", "RAND500", "--speeds",
                               "16:2:20", "--limit", "6W"], "0.002")
-    assert steps[0] == 0.002 and steps[1] in (None, DEFAULT_DT)
+    assert steps == [0.002, GRADIENT_DT] and GRADIENT_DT == 2.5e-4
+
+
+def test_gradient_step_is_the_finer_of_its_default_and_the_vehicles():
+    """``gradient_step``: a step given is kept (checked); None gives 0.25 ms for the jeep
+    (its own step, 1 ms, is coarser), and a vehicle whose fastest mode asks for less keeps
+    its own: the jeep with 1 lb wheels (a wheel hop at 889 Hz, so 0.125 ms)."""
+    import warnings
+
+    import equinox as eqx
+
+    from ridejax.surface_gradient import gradient_step
+    from ridejax.validate import choose_time_step
+
+    veh = ridejax.load_vehicle("m151a1")
+    ter = [ridejax.load_terrain("RAND500")]
+    assert gradient_step(veh, ter, 2e-3) == 2e-3
+    assert gradient_step(veh, ter) == GRADIENT_DT
+    light = eqx.tree_at(lambda v: [w.weight for w in v.wheels], veh,
+                        [jnp.asarray(1.0)] * veh.n_wheels)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the step's reduction is announced
+        own = choose_time_step(light)
+        assert own < GRADIENT_DT and gradient_step(light, ter) == own
 
 
 @pytest.mark.slow

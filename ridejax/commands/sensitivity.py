@@ -64,11 +64,11 @@ def add_parser(sub):
                    help="the surface gradient: d(limit speed)/d(parameter) for each "
                         "course, e.g. 6W (absorbed power)")
     p.add_argument("--dt", type=float, default=None, metavar="SECONDS",
-                   help="step, s (default 0.001; with --limit chosen as for ride, 0.001 "
-                        "for ordinary vehicles).  On a short course 1 ms does not resolve "
-                        "the tires' contact events and the --limit derivatives miss by a "
-                        "few %%: 0.00025 resolves them (4x the steps of every run; the "
-                        "command's time, mostly tracing and compiling, grows far less)")
+                   help="step, s (default 0.001; with --limit 0.00025, or the "
+                        "vehicle's own step where that is finer: at 1 ms the tires' "
+                        "contact events are not resolved and the --limit derivatives "
+                        "miss by a few %%; the limit speeds printed are that step's, as "
+                        "ridejax surface --dt 0.00025 gives them)")
     add_units(p)
     p.add_argument("--json", action="store_true",
                    help="print one JSON object keyed by wheel, curve and breakpoint")
@@ -216,7 +216,7 @@ def _run_surface(args, vehicle) -> int:
 
     from ..errors import InputError
     from ..speed_limit import REACHED
-    from ..surface_gradient import limit_speed_gradients
+    from ..surface_gradient import gradient_step, limit_speed_gradients
     from ..sweep import parse_speeds
     from ._shared import load_terrain, speeds_fit
 
@@ -228,9 +228,14 @@ def _run_surface(args, vehicle) -> int:
     limit = _parse_limit("6W" if args.limit is None else args.limit)
     speeds = parse_speeds(args.speeds or "2:1:31", "--speeds")
     terrains = [load_terrain(t) for t in args.terrains]
-    for t in terrains:  # as ``ridejax surface``: the grid's runs fit, at the step asked
-        speeds_fit(vehicle, t, speeds, args.dt, "--speeds", where=t.name or t.label)
-    res = limit_speed_gradients(vehicle, terrains, speeds, limit_w=limit, dt=args.dt)
+    import warnings
+
+    with warnings.catch_warnings():  # the checks' notes are the surface's to say
+        warnings.simplefilter("ignore")
+        dt = gradient_step(vehicle, terrains, args.dt)
+    for t in terrains:  # as ``ridejax surface``: the grid's runs fit, at the step used
+        speeds_fit(vehicle, t, speeds, dt, "--speeds", where=t.name or t.label)
+    res = limit_speed_gradients(vehicle, terrains, speeds, limit_w=limit, dt=dt)
     if args.json:
         print(json.dumps(res.to_json(), indent=2))
         return 0
