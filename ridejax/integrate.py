@@ -152,7 +152,7 @@ def run_length(vehicle: Vehicle, terrain: Terrain | Road, speed) -> Array:
     return (terrain.length + vehicle.wheelbase + 2.0 * LEAD_FT) / speed
 
 
-def _traced_once(pveh, ref, ops, arrays):
+def _jitted_forces(pveh, ref, ops, arrays):
     """:func:`~ridejax.dynamics.forces_given_trig` of this vehicle as ``f(q, v, road, trig)``,
     behind one ``jax.jit``.
 
@@ -560,7 +560,7 @@ def setup_run(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothin
     def make_arrays_step():
         # The same RK4 step as make_step's, on (ndof,) arrays: every update is one
         # array operation whatever the wheel count (elementwise, the same arithmetic).
-        forces = _traced_once(pveh, ref, ops, arrays)
+        forces = _jitted_forces(pveh, ref, ops, arrays)
 
         def accel(q, v, r, trig=None):
             trig = pitch_trig(q, pveh, ops) if trig is None else trig
@@ -593,7 +593,7 @@ def setup_run(vehicle: Vehicle, road: Road | Terrain, speed, dt: float, smoothin
         # The RK4 step over the prepared vehicle ``pveh`` (the discrete adjoint of
         # ridejax.adjoint rebuilds it from its own curve inputs).  ``stages=True``
         # also returns the stage states and the roads each stage saw.
-        forces = _traced_once(pveh, ref, ops, arrays)
+        forces = _jitted_forces(pveh, ref, ops, arrays)
 
         def accel(q, v, r, trig=None):
             trig = pitch_trig(q, pveh, ops) if trig is None else trig

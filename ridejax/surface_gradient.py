@@ -229,6 +229,7 @@ def gradient_step(vehicle: Vehicle, terrains: Sequence[Terrain], dt=None) -> flo
     step = checked_step(vehicle, terrains, dt, validate=True)
     return step if dt is not None else min(step, GRADIENT_DT)
 
+
 def _figure(veh, road, speed, peak, n_steps, dt, smoothing):
     """The figure a crossing is of: the driver's true peak g where ``peak`` (the 2.5 g
     limit; :func:`ridejax.objectives.peak_g`, its gradient the argmax sample's), else the
