@@ -68,7 +68,7 @@ from .dynamics import (
 )
 from .vehicle import Vehicle, physics_only
 
-__all__ = ["static_equilibrium", "solve_static"]
+__all__ = ["static_equilibrium", "solve_static", "precompile_static"]
 
 # Load steps of 1/16 of the static load: a spring's load rises ~6 % a stage, so each
 # stage starts with the other springs balanced and only the moving one shapes V.
@@ -340,10 +340,22 @@ def solve_static(vehicle: Vehicle, smoothing: Smoothing = EXACT):
     Returns:
         ``(q0, residual)`` as :func:`static_equilibrium`: ``(ndof,)`` ft/rad and lb.
     """
+    return _solved(*_solve_args(vehicle, smoothing))
+
+
+def precompile_static(vehicle: Vehicle, smoothing: Smoothing = EXACT, lowered=None) -> bool:
+    """Compile the program :func:`solve_static` will run for ``vehicle`` without running
+    it, for a background thread (:mod:`ridejax._ahead`): its XLA compile leaves the GIL
+    to the caller's thread meanwhile.  False where nothing was compiled (the cache folder
+    unset); ``lowered`` as for ``kept(...).precompile``."""
+    return _solved.precompile(*_solve_args(vehicle, smoothing), lowered=lowered)
+
+
+def _solve_args(vehicle: Vehicle, smoothing: Smoothing):
     # The widths are data, so exact and smoothed curves share the program.
     widths = np.array([smoothing.deflection, smoothing.rate, smoothing.force], float)
     vehicle = physics_only(vehicle)
     # The wheels stacked on the host and passed as data: the program sees arrays over
     # the wheels (its per-wheel leaves unread, so pruned), and compiles in nearly the
     # same time whatever the wheel count (issue 12; test_compile_once holds its size).
-    return _solved(vehicle, wheel_arrays(vehicle), widths)
+    return vehicle, wheel_arrays(vehicle), widths

@@ -166,6 +166,18 @@ def linearised(vehicle: Vehicle, q0):
                       jnp.asarray(q0, dtype=float))
 
 
+def precompile_linearised(vehicle: Vehicle, lowered=None) -> bool:
+    """Compile the program :func:`linearised` will run for ``vehicle`` without running it
+    (the static state is data to it: a placeholder stands in), so that it compiles while
+    the static state is solved (:func:`ridejax.validate.validate_vehicle` calls it beside
+    the solve's compile on a second thread).  False where nothing was compiled (the
+    cache folder unset); ``lowered`` as for ``kept(...).precompile``."""
+    bare = physics_only(vehicle)
+    q0 = jax.ShapeDtypeStruct((n_dof(bare),), np.float64)
+    return _linearise.precompile(bare, wheel_arrays(bare), _stiffest_arrays(bare), q0,
+                                 lowered=lowered)
+
+
 def fastest_of(jac: np.ndarray, vehicle: Vehicle, case: str, margin: float) -> ModeInfo:
     lam, vec = np.linalg.eig(jac)
     k = int(np.argmax(np.abs(lam)))

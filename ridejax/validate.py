@@ -33,18 +33,26 @@ The checks live in four modules, whose public names this one also holds:
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import NamedTuple
 
 import jax
 import numpy as np
 
+from . import _ahead, _aot
 from .curves import PiecewiseLinear, force_scale, host_slope_at, host_slopes, host_value
 from .dynamics import host_float, n_dof
-from .equilibrium import solve_static
+from .equilibrium import precompile_static, solve_static
 from .errors import InputError, warn
 from .integrate import DEFAULT_DT
-from .linear_modes import ModeInfo, fastest_of, linearised, unstable_mode
+from .linear_modes import (
+    ModeInfo,
+    fastest_of,
+    linearised,
+    precompile_linearised,
+    unstable_mode,
+)
 from .run_checks import (
     ACCELERATION,
     ANGLE,
@@ -334,6 +342,18 @@ def validate_vehicle(vehicle: Vehicle, *, file: str | None = None,
 
     # The static state and the linearisation.
     # The static solve is its own program, shared with the run (ridejax.equilibrium).
+    # The two programs (the static solve, the linearisation) compiled side by side: the
+    # solve's on a second thread, traced first (the traces share the GIL), then the
+    # linearisation's here while XLA compiles the solve (it needs only the vehicle's
+    # structure: the static state is data to it).  Joined before anything runs.
+    if _aot.enabled():
+        ahead = _ahead.start(lambda lowered: precompile_static(v, lowered=lowered))
+        try:
+            ahead.wait_traced()
+            with contextlib.suppress(Exception):  # speculative: the calls below say it
+                precompile_linearised(v)
+        finally:
+            ahead.join()
     q0, residual = solve_static(v)
     q0, residual = np.asarray(q0, float), float(residual)
     weight = host_float(v.sprung_weight) / 2 + sum(host_float(w.weight) for w in v.wheels)

@@ -413,3 +413,50 @@ def test_a_second_validation_builds_no_stiffest_curves(monkeypatch):
     other = validate.validate_vehicle(stiffer)
     assert len(built) == 2
     assert other.modes[1].rate > first.modes[1].rate
+
+
+def test_validation_compiles_its_two_programs_side_by_side_and_once(tmp_path, monkeypatch):
+    """With the cache folder set, ``validate_vehicle`` compiles the static solve on a
+    second thread and the linearisation beside it (ridejax.validate), and the calls that
+    follow must find both compiled: it compiles as many programs as a validation with
+    the two precompiles stubbed out (which compiles each in its call), and the static
+    solve's compile ran on the second thread.  Each vehicle's structure (knots added to
+    the front spring: 3, then 4) is used by no other test, so every program is new."""
+    from ridejax import _aot
+    from ridejax import validate as vd
+    from ridejax.xla_options import quick_compile_options
+
+    quick_compile_options()  # its one-line probes, once per process: not counted below
+    saved = _aot._FOLDER[0]
+    _aot.set_folder(tmp_path)
+    try:
+        with monkeypatch.context() as m:
+            m.setattr(vd, "precompile_static", lambda *a, **k: False)
+            m.setattr(vd, "precompile_linearised", lambda *a, **k: False)
+            plain, _ = _stats(lambda: vd.validate_vehicle(_more_knots(VEH, 3)))
+        ahead, _ = _stats(lambda: vd.validate_vehicle(_more_knots(VEH, 4)))
+    finally:
+        _aot.set_folder(saved)
+    assert plain.compiles >= 2 and ahead.compiles == plain.compiles, (plain, ahead)
+    assert plain.background_s == 0.0 < ahead.background_s, (plain, ahead)
+
+
+def _stats(fn):
+    s0 = compile_stats().snapshot()
+    out = fn()
+    return compile_stats().snapshot() - s0, out
+
+
+def _more_knots(vehicle, k: int):
+    """``vehicle`` with ``k`` knots added on the front spring's last segment (the same
+    curve: another program structure)."""
+    import equinox as eqx
+
+    from ridejax.curves import PiecewiseLinear
+
+    c = vehicle.wheels[0].spring
+    x, y, s_hi = np.asarray(c.x), np.asarray(c.y), float(c.slope_hi)
+    dx = 0.01 * np.arange(1, k + 1)
+    spring = PiecewiseLinear(np.concatenate([x, x[-1] + dx]), np.concatenate([y, y[-1] + s_hi * dx]),
+                             c.slope_lo, c.slope_hi)
+    return eqx.tree_at(lambda v: v.wheels[0].spring, vehicle, spring)
