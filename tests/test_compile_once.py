@@ -457,6 +457,6 @@ def _more_knots(vehicle, k: int):
     c = vehicle.wheels[0].spring
     x, y, s_hi = np.asarray(c.x), np.asarray(c.y), float(c.slope_hi)
     dx = 0.01 * np.arange(1, k + 1)
-    spring = PiecewiseLinear(np.concatenate([x, x[-1] + dx]), np.concatenate([y, y[-1] + s_hi * dx]),
-                             c.slope_lo, c.slope_hi)
+    spring = PiecewiseLinear(np.concatenate([x, x[-1] + dx]),
+                             np.concatenate([y, y[-1] + s_hi * dx]), c.slope_lo, c.slope_hi)
     return eqx.tree_at(lambda v: v.wheels[0].spring, vehicle, spring)
