@@ -195,9 +195,10 @@ def kept(fun=None, *, once: bool = False):
         run, leaves = loaded(args, _array_or_spec)
         if run is None:
             return False
-        low = run[True].lower(*[jax.ShapeDtypeStruct(x.shape, x.dtype,
-                                                     sharding=_named_sharding(x))
-                                for x in leaves])
+        # Arrays as given (a committed one lowers to another module than a spec without
+        # a sharding), specs with their sharding.
+        low = run[True].lower(*[x if eqx.is_array(x) else jax.ShapeDtypeStruct(
+            x.shape, x.dtype, sharding=_named_sharding(x)) for x in leaves])
         if lowered is not None:
             lowered()
         low.compile()

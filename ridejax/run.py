@@ -23,7 +23,7 @@ from . import metrics
 from . import validate as _validate
 from ._aot import kept
 from ._io import atomic_savez, load_npz
-from .dynamics import EXACT, Smoothing, wheel_arrays
+from .dynamics import EXACT, Smoothing, n_dof, wheel_arrays
 from .equilibrium import solve_static
 from .errors import InputError
 from .integrate import (
@@ -49,6 +49,32 @@ __all__ = ["RideResult", "ride", "record_items", "save_record", "load_record"]
 def _start(vehicle: Vehicle, road: Road, speed, static, dt: float, smoothing: Smoothing):
     run = setup_run(vehicle, road, speed, dt, smoothing, None, size=False, static=static)
     return run.carry, run.static, RideAccumulator.of(run, dt).init()
+
+
+def precompile_ride(vehicle: Vehicle, terrain: Terrain, speed_mph: float,
+                    dt: float | None = None, lowered=None) -> bool:
+    """Compile the two programs :func:`ride` will run (its start and its block of steps)
+    without running them, for a background thread (:mod:`ridejax._ahead`) while the
+    vehicle is checked: they need the vehicle's structure, the road's table size and the
+    step, not the static state (data to them: a placeholder stands in, and the start is
+    run from it so that the block is compiled for arrays made as the run makes them: a
+    spec without a sharding would lower to another program).  Speculative: the
+    step is ``dt`` or 1 ms, which the checks may still lower for a stiff vehicle (then
+    nothing compiled here is used).  Exact curves, as ``ride``'s default.  False where
+    nothing was compiled (the cache folder unset); ``lowered`` as for
+    ``kept(...).precompile`` (called once both are traced and lowered)."""
+    veh = physics_only(vehicle)
+    road = bucketed_road(make_road(vehicle, terrain))
+    speed = jnp.asarray(float(speed_mph) * MPH, dtype=float)
+    step = DEFAULT_DT if dt is None else float(dt)
+    # The start run for real from a placeholder state (milliseconds once compiled), so
+    # that the block is compiled for arrays made as the run makes them.
+    static = (jnp.zeros(n_dof(veh)), jnp.zeros(()))
+    if not _start.precompile(veh, road, speed, static, step, EXACT):
+        return False
+    carry, static, acc = _start(veh, road, speed, static, step, EXACT)
+    return _block.precompile(veh, road, speed, static, carry, acc, jnp.asarray(0, jnp.int32),
+                             step, EXACT, wheel_arrays(veh), lowered=lowered)
 
 
 @kept

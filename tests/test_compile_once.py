@@ -460,3 +460,30 @@ def _more_knots(vehicle, k: int):
     spring = PiecewiseLinear(np.concatenate([x, x[-1] + dx]),
                              np.concatenate([y, y[-1] + s_hi * dx]), c.slope_lo, c.slope_hi)
     return eqx.tree_at(lambda v: v.wheels[0].spring, vehicle, spring)
+
+
+def test_a_ride_compiled_ahead_is_the_one_the_run_runs(tmp_path):
+    """``ridejax ride`` compiles its run's two programs on a second thread while the
+    vehicle is checked (``ridejax.run.precompile_ride``): the run must then compile
+    nothing and give the run's own numbers.  A structure no other test uses (five knots
+    more on the front spring), checked first, so that only the run's programs are new."""
+    from ridejax import _aot
+    from ridejax.run import precompile_ride
+    from ridejax.validate import validate_vehicle
+
+    veh = _more_knots(VEH, 5)
+    saved = _aot._FOLDER[0]
+    _aot.set_folder(tmp_path)
+    try:
+        validate_vehicle(veh)
+        assert precompile_ride(veh, BUMPS, 10.0)
+        res, n = _compiles(lambda: ridejax.ride(veh, BUMPS, 10.0))
+    finally:
+        _aot.set_folder(saved)
+    assert n == 0, f"the ride compiled {n} program(s) after its programs were compiled ahead"
+    # The same number as the run made by another program (the streaming metrics), to
+    # 1e-12 as the sweep tests (rounding differences of ~1e-16 per step, not amplified
+    # on this course at 10 mph: test_streaming compares the two routes there).
+    want = float(ridejax.simulate_metrics(veh, make_road(veh, BUMPS), 10.0 * MPH)
+                 ["absorbed_power_w"])
+    assert abs(res.absorbed_power_w - want) <= 1e-12 * abs(want)

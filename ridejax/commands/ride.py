@@ -16,8 +16,9 @@ def add_parser(sub):
     p.add_argument("terrain", nargs="?", default="BUMPS3",
                    help="terrain file or catalog name (default: BUMPS3)")
     p.add_argument("--speed", type=float, default=10.0, help="speed, mph (default 10)")
-    p.add_argument("--dt", type=float, default=None, help="step and sample interval, s (default: 0.001, or less if the vehicle's fastest "
-                        "mode needs it)")
+    p.add_argument("--dt", type=float, default=None,
+                   help="step and sample interval, s (default: 0.001, or less if the "
+                        "vehicle's fastest mode needs it)")
     p.add_argument("--out", help="write every time history (Table 1 record) to this .npz")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
     p.add_argument("--reference", action="store_true",
@@ -26,16 +27,42 @@ def add_parser(sub):
     return p
 
 
+def _compile_ahead(args, vehicle, speed_mph):
+    """:func:`ridejax._ahead.start` for the run of these arguments (a no-op with
+    --reference or with the compilation cache off)."""
+    import warnings
+
+    from .. import _ahead, _aot
+    from ..catalog import load_terrain
+    from ..run import precompile_ride
+
+    if args.reference or not _aot.enabled():
+        return _ahead.Ahead(None)
+    try:
+        with warnings.catch_warnings():  # read unchecked: its checks come later
+            warnings.simplefilter("ignore")
+            terrain = load_terrain(args.terrain)
+    except Exception:
+        return _ahead.Ahead(None)
+    return _ahead.start(lambda lowered: precompile_ride(vehicle, terrain, speed_mph, args.dt,
+                                                        lowered=lowered))
+
+
 def run(args) -> int:
     from ..run import ride, save_record
-    from ._shared import load_terrain, load_vehicle, number, run_steps
+    from ._shared import check_vehicle, load_terrain, load_vehicle, number, run_steps
 
     guard(args, {"--out": args.out},
           [vehicle_file(args.vehicle), *terrain_files(args.terrain)])
     speed = number(args.speed, "--speed", "a speed (mph)")
     number(args.dt, "--dt", "a step (s)")
-    vehicle = load_vehicle(args.vehicle)
+    vehicle = load_vehicle(args.vehicle, check=False)
+    # The run's two programs compile on a second thread while the vehicle is checked
+    # (ridejax._ahead: speculative, joined before the run; changes no number).
+    ahead = _compile_ahead(args, vehicle, speed)
+    check_vehicle(vehicle, vehicle_file(args.vehicle))
     terrain = load_terrain(args.terrain, vehicle)
+    ahead.join()
     run_steps(vehicle, terrain, speed, args.dt, "--speed")
     dt = args.dt  # None: ride() picks the step (1 ms unless the vehicle needs less)
     result = ride(vehicle, terrain, args.speed, dt=dt, reference=args.reference)
