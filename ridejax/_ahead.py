@@ -19,9 +19,7 @@ from __future__ import annotations
 
 import threading
 
-__all__ = ["Ahead", "busy", "start"]
-
-_RUNNING: list[threading.Thread] = []
+__all__ = ["Ahead", "start"]
 
 
 class Ahead:
@@ -64,13 +62,6 @@ def start(precompile) -> Ahead:
             traced.set()
 
     thread = threading.Thread(target=work, name="ridejax-compile-ahead", daemon=True)
-    _RUNNING[:] = [t for t in _RUNNING if t.is_alive()] + [thread]
     thread.start()
     return Ahead(thread, traced)
 
-
-def busy() -> bool:
-    """Whether a background compile is still running (the process should then leave by
-    ``os._exit`` after flushing: the interpreter's teardown would free XLA's runtime
-    under the compiling thread)."""
-    return any(t.is_alive() for t in _RUNNING)

@@ -244,12 +244,6 @@ def _joined() -> bool:
     return is_distributed()
 
 
-def _compiling_ahead() -> bool:
-    from ._ahead import busy
-
-    return busy()
-
-
 def entry() -> None:
     """The ``ridejax`` console script: the process's XLA settings, then :func:`main`.
 
@@ -277,22 +271,17 @@ def entry() -> None:
     except BrokenPipeError:
         _quiet_stdout()
         status = 141
-    if status not in (0, 130) and (_joined() or _compiling_ahead()):
-        # A --distributed run that failed: JAX's exit would wait for the other processes
-        # at a shutdown barrier (one of them may be dead).  A command that failed while
-        # its kernel still compiles on a background thread (ridejax._ahead): the teardown
-        # would free XLA's runtime under that thread.  Everything is said: leave.
-        with contextlib.suppress(Exception):
-            sys.stderr.flush()
-        os._exit(status)
-    if status == 130:
-        # An interrupted computation may still be running on XLA's own threads; the
-        # interpreter's teardown (freeing the runtime under them) then died by SIGSEGV in
-        # 4 of 6 tries.  Everything is said and flushed: leave without the teardown.
-        with contextlib.suppress(Exception):
-            sys.stderr.flush()
-        os._exit(130)
-    sys.exit(status)
+    if status == 0 and _joined():
+        sys.exit(0)  # a --distributed run that finished: JAX's exit syncs the processes
+    # Everything is said and flushed (the outputs are written and closed as they are
+    # made): leave without the interpreter's teardown.  It takes ~0.3 s that the user
+    # waits for (freeing the compiled programs and XLA's runtime), and after a failure or
+    # an interrupt with work still on XLA's threads or a compile thread
+    # (ridejax._ahead) it died by SIGSEGV in 4 of 6 tries; a failed --distributed run
+    # would wait at JAX's shutdown barrier for processes that may be dead.
+    with contextlib.suppress(Exception):
+        sys.stderr.flush()
+    os._exit(status if isinstance(status, int) else 0)
 
 
 if __name__ == "__main__":
