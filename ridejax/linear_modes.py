@@ -39,6 +39,7 @@ from .vehicle import Damper, Vehicle, physics_only
 __all__ = [
     "ModeInfo",
     "linearised",
+    "precompile_linearised",
     "fastest_of",
     "unstable_mode",
 ]

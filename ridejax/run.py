@@ -43,7 +43,7 @@ from .terrain import Terrain
 from .units import MPH, G
 from .vehicle import Vehicle, physics_only
 
-__all__ = ["RideResult", "ride", "record_items", "save_record", "load_record"]
+__all__ = ["RideResult", "ride", "precompile_ride", "record_items", "save_record", "load_record"]
 
 @kept(once=True)
 def _start(vehicle: Vehicle, road: Road, speed, static, dt: float, smoothing: Smoothing):
