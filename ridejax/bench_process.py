@@ -13,6 +13,10 @@ output.  This module times whole processes, each a fresh ``python -m ridejax.cli
 * ``ridejax surface m151a1 --terrain terrains/random --speeds 2:1:31`` (10 x 30): empty
   cache, warm, and the pre-0.2 path (every run padded to the longest, a static step
   count: ``RIDEJAX_SWEEP_PADDED=1``, and no cache), with the executed / useful steps;
+* in a git checkout, the same surface by the code of the day issue 12 was filed
+  (:data:`ISSUE_TIME_COMMIT`, its "today's path": extracted read-only by ``git archive``
+  into a temporary folder, run with no cache, as it had none), beside this code's
+  empty-cache surface of the same run: the issue's ``<= 1/3``;
 * the same 10 courses at 100 speeds (2-31 mph), warm, against the 10 x 30;
 * compile time against the wheel count: one ``ridejax.ride`` of the Appendix I jeep and
   of the same jeep with 12 wheels a side (:func:`spread_wheels`), each in a fresh
@@ -32,12 +36,44 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["process_figures", "format_process", "spread_wheels", "TARGETS"]
+__all__ = ["process_figures", "format_process", "spread_wheels", "issue_time_code",
+           "TARGETS", "ISSUE_TIME_COMMIT"]
 
 TARGETS = {"ride_warm_units": 2.0, "surface_warm_units": 3.0, "surface_cold_units": 10.0,
-           "surface_vs_padded": 1 / 3, "surface_100_vs_30": 2.5, "executed_over_useful": 1.10,
+           "surface_vs_issue_time": 1 / 3,
+           "surface_100_vs_30": 2.5, "executed_over_useful": 1.10,
            "compile_12_wheels_vs_jeep": 1.5}
 """Issue 12's targets, in start-up units or as ratios."""
+
+ISSUE_TIME_COMMIT = "d3e6546"
+"""The last commit before issue 12's first change: the path its targets compare with."""
+
+_REPO = Path(__file__).resolve().parents[1]
+
+
+def issue_time_code(folder, commit: str = ISSUE_TIME_COMMIT) -> Path | None:
+    """The package and terrains of ``commit`` (default :data:`ISSUE_TIME_COMMIT`),
+    extracted into ``folder`` (``git archive``: the checkout is only read), or None
+    outside a git checkout that holds that commit.  Run it as ``python -m ridejax.cli``
+    with the returned folder as the working directory (so that its ``ridejax`` is the one
+    imported)."""
+    import io
+    import tarfile
+
+    try:
+        blob = subprocess.run(["git", "-C", str(_REPO), "archive", "--format=tar",
+                               commit, "ridejax", "terrains"], capture_output=True,
+                              check=True, timeout=120, stdin=subprocess.DEVNULL).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    dest = Path(folder) / "issue-time"
+    dest.mkdir()
+    with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
+        try:
+            tar.extractall(dest, filter="data")
+        except TypeError:  # a Python without extraction filters (3.11.0-3.11.3)
+            tar.extractall(dest)  # noqa: S202 - our own repository's archive
+    return dest
 
 
 def spread_wheels(vehicle, n: int):
@@ -85,10 +121,11 @@ def _terrains() -> str:
     return str(Path(catalog_dir()) / "random")
 
 
-def _timed(cmd: list[str], env: dict, *, capture: bool = False) -> tuple[float, str]:
+def _timed(cmd: list[str], env: dict, *, capture: bool = False,
+           cwd=None) -> tuple[float, str]:
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, stdin=subprocess.DEVNULL, capture_output=True,
-                          text=True)
+                          text=True, cwd=cwd)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} exited {proc.returncode}: "
@@ -139,6 +176,14 @@ def process_figures(*, repeats: int = 2, full: bool = True, progress=None) -> di
             out["surface_padded_s"] = _timed(
                 cli + grid + ["--speeds", "2:1:31", "--no-cache"],
                 env("padded", RIDEJAX_SWEEP_PADDED="1"))[0]
+            old = issue_time_code(tmp)
+            if old is not None:
+                # Its own code and settings only (it had no cache and no RIDEJAX_ options).
+                bare = {k: v for k, v in base.items()
+                        if not k.startswith(("JAX_", "XLA_", "PYTHONPATH"))}
+                out["surface_issue_time_s"] = _timed(
+                    cli + ["surface", "m151a1", "--terrain", "terrains/random", "--speeds",
+                           "2:1:31"], {**bare, "RIDEJAX_CACHE": "0"}, cwd=old)[0]
             speeds100 = ",".join(f"{v:.4f}" for v in
                                  [2 + 29 * k / 99 for k in range(100)])
             _timed(cli + grid + ["--speeds", speeds100], env("surface"))  # its own compile
@@ -162,6 +207,8 @@ def process_figures(*, repeats: int = 2, full: bool = True, progress=None) -> di
             "surface_warm_units": out["surface_warm_s"] / u,
             "surface_cold_units": out["surface_cold_s"] / u,
             "surface_vs_padded": out["surface_cold_s"] / out["surface_padded_s"],
+            **({"surface_vs_issue_time": out["surface_cold_s"] / out["surface_issue_time_s"]}
+               if "surface_issue_time_s" in out else {}),
             "surface_100_vs_30": out["surface_100_warm_s"] / out["surface_warm_s"],
             "executed_over_useful": out["executed_over_useful"]})
     return out
@@ -198,9 +245,17 @@ def format_process(p: dict) -> list[str]:
             f"{mark('surface_warm_units', r['surface_warm_units'])}; "
             f"empty cache {p['surface_cold_s']:.2f} s = {r['surface_cold_units']:.2f} units"
             f"{mark('surface_cold_units', r['surface_cold_units'])}",
-            f"   surface 10 x 30, empty cache / padded path without cache "
-            f"({p['surface_padded_s']:.2f} s): {r['surface_vs_padded']:.2f}"
-            f"{mark('surface_vs_padded', r['surface_vs_padded'])}",
+            # Not the issue's comparator: today's code with every run padded and no cache
+            # keeps every other cut (tracing, the eager programs), so it is the stricter one.
+            f"   surface 10 x 30, empty cache / today's code padded, without cache "
+            f"({p['surface_padded_s']:.2f} s): {r['surface_vs_padded']:.2f}",
+            *([f"   surface 10 x 30, empty cache / the code of the day issue 12 was filed "
+               f"({ISSUE_TIME_COMMIT}, no cache: {p['surface_issue_time_s']:.2f} s): "
+               f"{r['surface_vs_issue_time']:.2f}"
+               f"{mark('surface_vs_issue_time', r['surface_vs_issue_time'])}"]
+              if "surface_vs_issue_time" in r else
+              ["   (the code of the day issue 12 was filed: not timed, no git checkout "
+               f"holding {ISSUE_TIME_COMMIT})"]),
             f"   surface 10 x 100 / 10 x 30, warm: {p['surface_100_warm_s']:.2f} s, "
             f"{r['surface_100_vs_30']:.2f}{mark('surface_100_vs_30', r['surface_100_vs_30'])}",
             f"   executed / useful steps, 10 x 30: {r['executed_over_useful']:.3f}"

@@ -2,11 +2,11 @@
 
 Issue 12 asks for an empty-cache ``ridejax surface m151a1 --terrain terrains/random
 --speeds 2:1:31`` at <= 1/3 of "today's path", the code of the day it was filed.  ``ridejax
-bench`` section 6 can only emulate that path (``RIDEJAX_SWEEP_PADDED=1``: every run
-padded, no cache) on today's code, which keeps every other change; this script runs the
-old code itself: a ``git worktree`` of ``--old`` (default ``d3e6546``, the last commit
-before issue 12's first change), its surface with no cache (it had none), beside this
-checkout's surface with an empty cache and again warm, in alternated rounds, each a
+bench`` section 6 times that code once in its run
+(:func:`ridejax.bench_process.issue_time_code`); this script runs it in several rounds:
+``--old`` extracted by ``git archive`` (default ``d3e6546``, the last commit before issue
+12's first change), its surface with no cache (it had none), beside this checkout's
+surface with an empty cache and again warm, in alternated rounds, each a
 fresh process.  It also checks that both print the same 6 W speeds.
 
     python studies/surface_vs_issue_time.py [--old REV] [--rounds N]
@@ -27,6 +27,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from ridejax.bench_process import ISSUE_TIME_COMMIT, issue_time_code
 
 REPO = Path(__file__).resolve().parents[1]
 ARGS = ["surface", "m151a1", "--terrain", "terrains/random", "--speeds", "2:1:31"]
@@ -53,40 +55,36 @@ def _limits(text: str) -> list[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--old", default="d3e6546")
+    ap.add_argument("--old", default=ISSUE_TIME_COMMIT)
     ap.add_argument("--rounds", type=int, default=2)
     a = ap.parse_args()
     base = {k: v for k, v in os.environ.items()
             if not k.startswith(("RIDEJAX_", "JAX_", "PYTHONPATH", "XLA_"))}
     py = sys.executable
     with tempfile.TemporaryDirectory(prefix="ridejax-ab-") as tmp:
-        old = Path(tmp) / "old"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-q",
-                        str(old), a.old], check=True)
-        try:
-            for r in range(1, a.rounds + 1):
-                unit = _timed([py, "-c", "import jax; jax.numpy.zeros(1).block_until_ready()"],
-                              REPO, base)[0]
-                cache = Path(tmp) / f"cache{r}"
-                ow, oc, otext = _timed([py, "-m", "ridejax.cli", *ARGS], old,
-                                       {**base, "PYTHONPATH": str(old), "RIDEJAX_CACHE": "0"})
-                cw, cc, ctext = _timed([py, "-m", "ridejax.cli", *ARGS, "--no-progress"], REPO,
-                                       {**base, "PYTHONPATH": str(REPO),
-                                        "RIDEJAX_CACHE_DIR": str(cache)})
-                ww, wc, _ = _timed([py, "-m", "ridejax.cli", *ARGS, "--no-progress"], REPO,
+        old = issue_time_code(tmp, a.old)
+        if old is None:
+            sys.exit(f"no git checkout holding {a.old}")
+        for r in range(1, a.rounds + 1):
+            unit = _timed([py, "-c", "import jax; jax.numpy.zeros(1).block_until_ready()"],
+                          REPO, base)[0]
+            cache = Path(tmp) / f"cache{r}"
+            ow, oc, otext = _timed([py, "-m", "ridejax.cli", *ARGS], old,
+                                   {**base, "PYTHONPATH": str(old), "RIDEJAX_CACHE": "0"})
+            cw, cc, ctext = _timed([py, "-m", "ridejax.cli", *ARGS, "--no-progress"], REPO,
                                    {**base, "PYTHONPATH": str(REPO),
                                     "RIDEJAX_CACHE_DIR": str(cache)})
-                same = _limits(otext) == _limits(ctext)
-                print(f"round {r}: unit {unit:.2f} s | {a.old} (no cache) {ow:.2f} s wall, "
-                      f"{oc:.1f} CPU-s | this, empty cache {cw:.2f} s, {cc:.1f} CPU-s "
-                      f"(/old {cw / ow:.2f} wall, {cc / oc:.2f} CPU) | warm {ww:.2f} s = "
-                      f"{ww / unit:.2f} units, {wc:.1f} CPU-s (/old {ww / ow:.2f}) | "
-                      f"6 W speeds {'the same' if same else 'DIFFER'}", flush=True)
-                if not same:
-                    print("\n".join(_limits(otext)), "\n--\n", "\n".join(_limits(ctext)))
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(old)],
-                           check=False)
+            ww, wc, _ = _timed([py, "-m", "ridejax.cli", *ARGS, "--no-progress"], REPO,
+                               {**base, "PYTHONPATH": str(REPO),
+                                "RIDEJAX_CACHE_DIR": str(cache)})
+            same = _limits(otext) == _limits(ctext)
+            print(f"round {r}: unit {unit:.2f} s | {a.old} (no cache) {ow:.2f} s wall, "
+                  f"{oc:.1f} CPU-s | this, empty cache {cw:.2f} s, {cc:.1f} CPU-s "
+                  f"(/old {cw / ow:.2f} wall, {cc / oc:.2f} CPU) | warm {ww:.2f} s = "
+                  f"{ww / unit:.2f} units, {wc:.1f} CPU-s (/old {ww / ow:.2f}) | "
+                  f"6 W speeds {'the same' if same else 'DIFFER'}", flush=True)
+            if not same:
+                print("\n".join(_limits(otext)), "\n--\n", "\n".join(_limits(ctext)))
 
 
 if __name__ == "__main__":

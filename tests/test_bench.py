@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import REPO
 from vehicles import VEHICLES
 
 from ridejax import bench, bench_flops
@@ -184,3 +185,48 @@ def test_section_6_report_states_both_wheel_ratios():
     text = "\n".join(format_process(fig))
     assert "7.00 s / 4.00 s = 1.75 (target <= 1.5, NOT MET)" in text
     assert "6.00 s / 8.00 s = 0.75" in text
+
+
+def test_section_6_report_marks_the_issue_time_ratio_and_not_the_emulation():
+    """With the issue-time code timed, its ratio is marked against the issue's 1/3; the
+    padded emulation on today's code is reported, unmarked; without it, the report says
+    why it is missing."""
+    from ridejax.bench_process import ISSUE_TIME_COMMIT, format_process
+
+    fig = {"unit_s": 1.0, "ride_warm_s": 1.5, "ride_cold_s": 4.0, "ride_no_cache_s": 4.5,
+           "compile_jeep": {"compile_s": 1.0, "cpu_s": 2.0, "trace_s": 0.5, "lower_s": 0.2},
+           "compile_12_wheels": {"compile_s": 1.1, "cpu_s": 2.2, "trace_s": 0.5,
+                                 "lower_s": 0.2},
+           "surface_warm_s": 2.5, "surface_cold_s": 6.0, "surface_padded_s": 12.0,
+           "surface_issue_time_s": 15.0, "surface_100_warm_s": 3.0, "surface_refine_runs": 10,
+           "ratios": {"ride_warm_units": 1.5, "compile_12_wheels_vs_jeep": 1.1,
+                      "surface_warm_units": 2.5, "surface_cold_units": 6.0,
+                      "surface_vs_padded": 0.5, "surface_vs_issue_time": 0.4,
+                      "surface_100_vs_30": 1.2, "executed_over_useful": 1.09}}
+    text = "\n".join(format_process(fig))
+    assert f"({ISSUE_TIME_COMMIT}, no cache: 15.00 s): 0.40 (target <= 0.333, NOT MET)" in text
+    assert "padded, without cache (12.00 s): 0.50\n" in text
+    del fig["surface_issue_time_s"], fig["ratios"]["surface_vs_issue_time"]
+    assert f"not timed, no git checkout holding {ISSUE_TIME_COMMIT}" in "\n".join(
+        format_process(fig))
+
+
+def test_issue_time_code_is_the_commit_of_the_day_issue_12_was_filed(tmp_path):
+    """``issue_time_code`` extracts that commit's package (read-only: ``git archive``):
+    its files are the commit's, not this checkout's (a module this session added is
+    absent), and the terrains it runs over come with it."""
+    from ridejax.bench_process import ISSUE_TIME_COMMIT, issue_time_code
+
+    here = subprocess.run(["git", "rev-parse", "--is-inside-work-tree"], capture_output=True,
+                          cwd=REPO)
+    has = subprocess.run(["git", "cat-file", "-e", ISSUE_TIME_COMMIT], capture_output=True,
+                         cwd=REPO)
+    if here.returncode or has.returncode:
+        pytest.skip("not a git checkout holding the issue-time commit")
+    old = issue_time_code(tmp_path)
+    assert (old / "ridejax" / "cli.py").is_file()
+    assert (old / "terrains" / "random").is_dir()
+    assert not (old / "ridejax" / "_ahead.py").exists()  # added after issue 12 was filed
+    want = subprocess.run(["git", "show", f"{ISSUE_TIME_COMMIT}:ridejax/cli.py"],
+                          capture_output=True, text=True, cwd=REPO, check=True).stdout
+    assert (old / "ridejax" / "cli.py").read_text() == want
