@@ -9,6 +9,7 @@ import it: ``_aot`` may not import ``xla_options``, whose
 from __future__ import annotations
 
 import os
+import threading
 
 __all__ = ["QUICK_COMPILE_OPTIONS", "quick_compile_options"]
 
@@ -26,12 +27,18 @@ time loops keep XLA's defaults.  Options this XLA does not know are left out
 """
 
 _QUICK: list[dict] = []
+_QUICK_LOCK = threading.Lock()  # asked from compile threads too (ridejax._ahead)
 
 
 def quick_compile_options() -> dict:
     """The :data:`QUICK_COMPILE_OPTIONS` this XLA accepts (asked once per process by
     compiling a one-line program with each; an unknown option is an error there, not the
     abort an unknown ``XLA_FLAGS`` entry is).  ``RIDEJAX_QUICK_COMPILE=0`` gives none."""
+    with _QUICK_LOCK:
+        return _quick_locked()
+
+
+def _quick_locked() -> dict:
     if not _QUICK:
         opts: dict = {}
         if os.environ.get("RIDEJAX_QUICK_COMPILE", "1") != "0":

@@ -124,3 +124,31 @@ def test_a_one_shot_program_called_inside_a_trace_is_inlined(kept_on_disk, monke
     alone = float(solve_static(veh)[0][0])
     np.testing.assert_allclose([float(value), float(slope)], [2.0 * alone, alone],
                                rtol=1e-12)
+
+
+def test_quick_compile_options_probe_once_when_asked_from_two_threads(monkeypatch):
+    """The probes run once per process even when two compile threads (ridejax._ahead)
+    ask at the same time: unguarded, a second process counted two programs more than the
+    first (the probes twice) and the cache test above failed under load."""
+    import threading
+
+    from ridejax import _compile_options as co
+    from ridejax.xla_options import compile_stats
+
+    monkeypatch.setattr(co, "_QUICK", [])
+    go = threading.Barrier(2)
+    got = []
+
+    def ask():
+        go.wait()
+        got.append(co.quick_compile_options())
+
+    s0 = compile_stats().snapshot()
+    threads = [threading.Thread(target=ask) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    d = compile_stats().snapshot() - s0
+    assert got[0] == got[1]
+    assert d.traces == len(co.QUICK_COMPILE_OPTIONS), d  # one one-line program per option
