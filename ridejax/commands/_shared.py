@@ -98,6 +98,29 @@ def load_vehicle(spec, *, check: bool = True):
     return vehicle
 
 
+def compile_ahead(read):
+    """:func:`ridejax._ahead.start` for a command's programs, with the compilation cache
+    on (else an ``Ahead`` that does nothing).
+
+    ``read()`` reads what the programs need, unchecked and silent (the checks, with the
+    vehicle's, come later and say what is wrong), and returns ``precompile(lowered)``;
+    whatever fails there is dropped: only the thread is speculative about the inputs.
+    """
+    import warnings
+
+    from .. import _ahead, _aot
+
+    if not _aot.enabled():
+        return _ahead.Ahead(None)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            precompile = read()
+    except Exception:
+        return _ahead.Ahead(None)
+    return _ahead.start(precompile)
+
+
 def check_vehicle(vehicle, file):
     """:func:`ridejax.validate.validate_vehicle`, silent, every error naming ``file``."""
     import warnings

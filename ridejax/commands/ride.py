@@ -28,25 +28,22 @@ def add_parser(sub):
 
 
 def _compile_ahead(args, vehicle, speed_mph):
-    """:func:`ridejax._ahead.start` for the run of these arguments (a no-op with
+    """:func:`._shared.compile_ahead` for the run of these arguments (a no-op with
     --reference or with the compilation cache off)."""
-    import warnings
-
-    from .. import _ahead, _aot
+    from .. import _ahead
     from ..catalog import load_terrain
     from ..run import precompile_ride
+    from ._shared import compile_ahead
 
-    if args.reference or not _aot.enabled():
+    if args.reference:
         return _ahead.Ahead(None)
-    try:
-        with warnings.catch_warnings():  # read unchecked: its checks come later
-            warnings.simplefilter("ignore")
-            terrain = load_terrain(args.terrain)
-    except Exception:
-        return _ahead.Ahead(None)
-    return _ahead.start(lambda lowered: precompile_ride(vehicle, terrain, speed_mph, args.dt,
-                                                        lowered=lowered))
 
+    def read():
+        terrain = load_terrain(args.terrain)
+        return lambda lowered: precompile_ride(vehicle, terrain, speed_mph, args.dt,
+                                               lowered=lowered)
+
+    return compile_ahead(read)
 
 def run(args) -> int:
     from ..run import ride, save_record

@@ -354,33 +354,27 @@ def _batch_note(surface) -> str:
 
 
 def _compile_ahead(args, vehicle, specs):
-    """:func:`ridejax._ahead.start` for the terrain grid of these arguments (a no-op
+    """:func:`._shared.compile_ahead` for the terrain grid of these arguments (a no-op
     without a terrain grid, with --distributed, or with the compilation cache off)."""
-    from .. import _ahead, _aot
-
-    if not specs or getattr(args, "distributed", None) or not _aot.enabled():
-        return _ahead.Ahead(None)
-    import warnings
-
+    from .. import _ahead
     from ..catalog import load_terrain
     from ..crossings import checked_step
     from ..speed_limit import surface_plan
     from ..sweep import parse_speeds
+    from ._shared import compile_ahead
 
-    try:
-        # Read here, unchecked and silent (their checks, with the vehicle, come later and
-        # say what is wrong); only the thread below is speculative about the vehicle.
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            terrains = [load_terrain(f) for s in specs for f in (terrain_files(s) or [s])]
-            speeds = parse_speeds(args.speeds, "--speeds")
-            dt = checked_step(vehicle, terrains, args.dt, validate=False)
-    except Exception:
+    if not specs or getattr(args, "distributed", None):
         return _ahead.Ahead(None)
-    return _ahead.start(lambda lowered: surface_plan(
-        vehicle, terrains, speeds, dt=dt, chunk_size=args.chunk_size,
-        memory_mb=args.memory_mb).precompile(lowered=lowered))
 
+    def read():
+        terrains = [load_terrain(f) for s in specs for f in (terrain_files(s) or [s])]
+        speeds = parse_speeds(args.speeds, "--speeds")
+        dt = checked_step(vehicle, terrains, args.dt, validate=False)
+        return lambda lowered: surface_plan(
+            vehicle, terrains, speeds, dt=dt, chunk_size=args.chunk_size,
+            memory_mb=args.memory_mb).precompile(lowered=lowered)
+
+    return compile_ahead(read)
 
 def run(args) -> int:
     from ._shared import start_distributed
