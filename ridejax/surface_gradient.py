@@ -83,7 +83,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import objectives
-from .crossings import checked_step
 from .design import DesignSpace
 from .dynamics import DEFAULT_SMOOTHING, Smoothing
 from .errors import InputError
@@ -101,6 +100,7 @@ from .speed_limit import (
 from .sweep import stack_roads
 from .terrain import Terrain
 from .units import MPH
+from .validate import choose_time_step
 from .vehicle import Vehicle
 
 __all__ = ["SurfaceGradient", "limit_speed_gradients", "obstacle_speed_gradients",
@@ -223,11 +223,11 @@ against 656 MB).  Its limit speeds are that step's: within ~6e-3 mph of a 1 ms
 surface's on the shipped courses (``ridejax surface --dt 0.00025`` prints the same)."""
 
 
-def gradient_step(vehicle: Vehicle, terrains: Sequence[Terrain], dt=None) -> float:
-    """The step, s, a surface gradient runs at: ``dt`` checked as ``ridejax.run.ride``
-    checks it, or, for None, the finer of :data:`GRADIENT_DT` and the vehicle's own."""
-    step = checked_step(vehicle, terrains, dt, validate=True)
-    return step if dt is not None else min(step, GRADIENT_DT)
+def gradient_step(vehicle: Vehicle, dt=None):
+    """The step, s, a surface gradient runs at: ``dt`` as given (the surface checks it,
+    as :func:`ridejax.run.ride` does), or, for None, the finer of :data:`GRADIENT_DT`
+    and the vehicle's own (:func:`ridejax.validate.choose_time_step`)."""
+    return dt if dt is not None else min(choose_time_step(vehicle), GRADIENT_DT)
 
 
 def _figure(veh, road, speed, peak, n_steps, dt, smoothing):
@@ -385,7 +385,7 @@ def limit_speed_gradients(
     _check_step(speed_step)
     if space is None:
         space = DesignSpace.of(vehicle, vary=("spring", "damper"))
-    dt = gradient_step(vehicle, terrains, dt)
+    dt = gradient_step(vehicle, dt)
     surf = speed_limit_surface(vehicle, terrains, speeds_mph, limit_w=limit_w,
                                smoothing=smoothing, dt=dt, xtol_mph=xtol_mph,
                                progress=progress)

@@ -202,9 +202,9 @@ def test_cli_dt_is_passed_to_the_surface_gradient(monkeypatch):
 
 
 def test_gradient_step_is_the_finer_of_its_default_and_the_vehicles():
-    """``gradient_step``: a step given is kept (checked); None gives 0.25 ms for the jeep
-    (its own step, 1 ms, is coarser), and a vehicle whose fastest mode asks for less keeps
-    its own: the jeep with 1 lb wheels (a wheel hop at 889 Hz, so 0.125 ms)."""
+    """``gradient_step``: a step given is kept (the surface checks it); None gives 0.25 ms
+    for the jeep (its own step, 1 ms, is coarser), and a vehicle whose fastest mode asks
+    for less keeps its own: the jeep with 1 lb wheels (a wheel hop at 889 Hz, 0.125 ms)."""
     import warnings
 
     import equinox as eqx
@@ -213,15 +213,14 @@ def test_gradient_step_is_the_finer_of_its_default_and_the_vehicles():
     from ridejax.validate import choose_time_step
 
     veh = ridejax.load_vehicle("m151a1")
-    ter = [ridejax.load_terrain("RAND500")]
-    assert gradient_step(veh, ter, 2e-3) == 2e-3
-    assert gradient_step(veh, ter) == GRADIENT_DT
+    assert gradient_step(veh, 2e-3) == 2e-3
+    assert gradient_step(veh) == GRADIENT_DT
     light = eqx.tree_at(lambda v: [w.weight for w in v.wheels], veh,
                         [jnp.asarray(1.0)] * veh.n_wheels)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the step's reduction is announced
         own = choose_time_step(light)
-        assert own < GRADIENT_DT and gradient_step(light, ter) == own
+        assert own < GRADIENT_DT and gradient_step(light) == own
 
 
 @pytest.mark.slow

@@ -232,7 +232,7 @@ def _run_surface(args, vehicle) -> int:
 
     with warnings.catch_warnings():  # the checks' notes are the surface's to say
         warnings.simplefilter("ignore")
-        dt = gradient_step(vehicle, terrains, args.dt)
+        dt = gradient_step(vehicle, args.dt)
     for t in terrains:  # as ``ridejax surface``: the grid's runs fit, at the step used
         speeds_fit(vehicle, t, speeds, dt, "--speeds", where=t.name or t.label)
     res = limit_speed_gradients(vehicle, terrains, speeds, limit_w=limit, dt=dt)
