@@ -7,7 +7,9 @@ output.  This module times whole processes, each a fresh ``python -m ridejax.cli
 (what the ``ridejax`` console script runs), with its own cache folder:
 
 * **unit**: ``python -c "import jax; jax.numpy.zeros(1).block_until_ready()"``, the
-  start-up floor every figure is divided by (about 1 s on an idle 2-core box);
+  start-up floor every figure is divided by (about 1 s on an idle 2-core box when issue
+  12 was filed; 0.4-0.7 s once ml_dtypes 0.7.0's ~0.8 s import was excluded), with the
+  time ``import ml_dtypes`` takes in it printed beside;
 * ``ridejax ride`` (Appendix I): cold (an empty cache), warm (the same cache again),
   and with the cache off;
 * ``ridejax surface m151a1 --terrain terrains/random --speeds 2:1:31`` (10 x 30): empty
@@ -133,6 +135,20 @@ def _timed(cmd: list[str], env: dict, *, capture: bool = False,
     return wall, proc.stdout if capture else ""
 
 
+def _ml_dtypes_import(py: str, env: dict) -> dict:
+    """``{"version", "import_s"}``: ``import ml_dtypes`` (after numpy) in a fresh process.
+
+    Part of every JAX process's start-up, the unit's included: 0.7.0 took 0.7-1.1 s of it
+    on the bench box (excluded in pyproject.toml), 0.6.0 15 ms; printed so that the unit
+    can be read and a slow release seen."""
+    code = ("import time, numpy; t = time.perf_counter(); import ml_dtypes; "
+            "print(ml_dtypes.__version__, time.perf_counter() - t)")
+    p = subprocess.run([py, "-c", code], env=env, capture_output=True, text=True,
+                       stdin=subprocess.DEVNULL, check=True)
+    version, secs = p.stdout.split()
+    return {"version": version, "import_s": float(secs)}
+
+
 def _best(cmd, env, repeats: int) -> float:
     return min(_timed(cmd, env)[0] for _ in range(max(1, repeats)))
 
@@ -157,7 +173,9 @@ def process_figures(*, repeats: int = 2, full: bool = True, progress=None) -> di
         unit = _best([py, "-c", "import jax; jax.numpy.zeros(1).block_until_ready()"],
                      base, repeats + 1)
         out["unit_s"] = unit
-        say(f"start-up unit {unit:.2f} s")
+        out["ml_dtypes"] = _ml_dtypes_import(py, base)
+        say(f"start-up unit {unit:.2f} s (import ml_dtypes {out['ml_dtypes']['import_s']:.2f}"
+            f" s)")
         out["ride_cold_s"] = _timed(cli + ["ride"], env("ride"))[0]
         out["ride_warm_s"] = _best(cli + ["ride"], env("ride"), repeats)
         out["ride_no_cache_s"] = _timed(cli + ["ride", "--no-cache"], env("ride"))[0]
@@ -222,8 +240,11 @@ def format_process(p: dict) -> list[str]:
         t = TARGETS.get(key)
         return "" if t is None else (f" (target <= {t:.3g}{'' if value <= t else ', NOT MET'})")
 
+    ml = p.get("ml_dtypes")
+    of_it = ("" if ml is None else
+             f"; of every start-up, import ml_dtypes {ml['version']} {ml['import_s']:.2f} s")
     lines = [f"6. whole processes (python -m ridejax.cli, own cache folder; unit = python -c "
-             f"'import jax; jax.numpy.zeros(1)' = {p['unit_s']:.2f} s):",
+             f"'import jax; jax.numpy.zeros(1)' = {p['unit_s']:.2f} s{of_it}):",
              f"   ride (Appendix I): warm {p['ride_warm_s']:.2f} s = "
              f"{r['ride_warm_units']:.2f} units{mark('ride_warm_units', r['ride_warm_units'])}; "
              f"cold {p['ride_cold_s']:.2f} s; cache off {p['ride_no_cache_s']:.2f} s",

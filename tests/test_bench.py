@@ -211,6 +211,26 @@ def test_section_6_report_marks_the_issue_time_ratio_and_not_the_emulation():
         format_process(fig))
 
 
+def test_section_6_names_the_ml_dtypes_in_the_unit():
+    """The unit's line says which ml_dtypes every start-up imported and what it took: the
+    version is the installed distribution's (its metadata, not the module's own word)."""
+    import importlib.metadata
+
+    from ridejax.bench_process import _ml_dtypes_import, format_process
+
+    got = _ml_dtypes_import(sys.executable, dict(os.environ))
+    assert got["version"] == importlib.metadata.version("ml_dtypes")
+    assert 0 < got["import_s"] < 60
+    fig = {"unit_s": 0.5, "ride_warm_s": 1.0, "ride_cold_s": 4.0, "ride_no_cache_s": 4.5,
+           "ml_dtypes": {"version": "9.9.9", "import_s": 0.25},
+           "compile_jeep": {"compile_s": 1.0, "cpu_s": 2.0, "trace_s": 0.5, "lower_s": 0.2},
+           "compile_12_wheels": {"compile_s": 1.1, "cpu_s": 2.2, "trace_s": 0.5,
+                                 "lower_s": 0.2},
+           "ratios": {"ride_warm_units": 2.0, "compile_12_wheels_vs_jeep": 1.1}}
+    assert "= 0.50 s; of every start-up, import ml_dtypes 9.9.9 0.25 s)" in format_process(
+        fig)[0]
+
+
 def test_issue_time_code_is_the_commit_of_the_day_issue_12_was_filed(tmp_path):
     """``issue_time_code`` extracts that commit's package (read-only: ``git archive``):
     its files are the commit's, not this checkout's (a module this session added is
