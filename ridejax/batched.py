@@ -171,12 +171,31 @@ def kernel(vehicle, roads, speeds, dt, n_steps, smoothing, metric_fn, static):
 
 
 @kept
-def streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing, static):
-    """The default metrics with the chunk's step count as data (one trace per shape)."""
+def streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing, static, mesh):
+    """The default metrics, each device's runs taking that device's step count.
+
+    ``roads`` and ``speeds`` have the call's ``B`` runs, laid over ``mesh``'s axis
+    ``"batch"`` (``B / D`` a device); ``n_steps`` is ``(D,)`` int32, laid the same way:
+    device ``d`` steps its runs ``n_steps[d]`` times, in a time loop of its own
+    (``jax.shard_map``: no device waits for another's loop, nothing is exchanged), so a
+    call can hold runs of different lengths on different devices.  One trace per shape;
+    the step counts are data.
+    """
     _TRACES[0] += 1  # runs at trace time only
-    run = lambda r, v: metrics_run(vehicle, r, v, dt, n_steps, smoothing,  # noqa: E731
-                                   static=static)
-    return jax.vmap(run)(roads, speeds)
+    arrays, rest = eqx.partition(vehicle, eqx.is_array)
+
+    def local(arrays, roads, speeds, n, static):
+        veh = eqx.combine(arrays, rest)
+        run = lambda r, v: metrics_run(veh, r, v, dt, n[0], smoothing,  # noqa: E731
+                                       static=static)
+        return jax.vmap(run)(roads, speeds)
+
+    runs, shared = jax.sharding.PartitionSpec("batch"), jax.sharding.PartitionSpec()
+    # check_vma off: the loop carry starts replicated and becomes per-device after the
+    # first step (every value here is per-device anyway: no collective is implied).
+    return jax.shard_map(local, mesh=mesh, in_specs=(shared, runs, runs, runs, shared),
+                         out_specs=runs, check_vma=False)(arrays, roads, speeds, n_steps,
+                                                          static)
 
 
 def static_of(vehicle, smoothing, repl):
@@ -246,7 +265,9 @@ def batched_metrics(
     vehicle = jax.tree.map(lambda x: jax.device_put(x, repl) if eqx.is_array(x) else x,
                            physics_only(vehicle))
     if metric_fn is ride_metrics and not isinstance(n_steps, int | np.integer):
-        steps = jax.device_put(jnp.asarray(n_steps, jnp.int32), repl)
-        return streaming_kernel(vehicle, roads, speeds, steps, float(dt), smoothing, static)
+        steps = jax.device_put(jnp.broadcast_to(jnp.asarray(n_steps, jnp.int32), (n_dev,)),
+                               shard)
+        return streaming_kernel(vehicle, roads, speeds, steps, float(dt), smoothing, static,
+                                mesh)
     return kernel(vehicle, roads, speeds, float(dt), int(n_steps), smoothing, metric_fn,
                    static)

@@ -157,10 +157,13 @@ def chunk_size_for(vehicle: Vehicle, n_steps: int, n_devices: int = 1,
 LENGTH_WASTE = 0.10
 """Executed steps may exceed the runs' own by this fraction when runs share a chunk."""
 
-_HALF_BATCH = 1.6
-"""Runs per device at which the batched kernel reaches half its peak rate (jeep, CPU:
-one run per device steps at ~40 % of a full batch's rate): the chunk-size choice
-weighs executed steps by ``1 + _HALF_BATCH / runs_per_device``."""
+_HALF_BATCH = 16.0
+"""Runs per device at which the batched kernel reaches half its peak rate: the
+chunk-size choice weighs executed steps by ``1 + _HALF_BATCH / runs_per_device``.  Fitted
+to the jeep's time per run-step on this 2-core AVX2 box, idle (studies/benchmarks.md,
+"Lanes per device": 207 ns at 10 runs a device, 127 at 20, 114 at 32; the model gives
+197, 137, 114); the older 1.6 was fitted under a load of 6-10, where the small-batch
+penalty was hidden."""
 
 
 def run_steps(vehicle: Vehicle, lengths_ft, speeds_ftps, dt: float) -> np.ndarray:
@@ -171,16 +174,18 @@ def run_steps(vehicle: Vehicle, lengths_ft, speeds_ftps, dt: float) -> np.ndarra
     return np.floor(t / dt + 1e-9).astype(np.int64) + 1
 
 
-def _executed(sorted_steps: np.ndarray, b: int) -> int:
-    """Steps executed when runs sorted longest first share chunks of ``b`` (each chunk
-    runs its longest; the last is padded to ``b``)."""
-    return int(b * sorted_steps[::b].sum())
+def _executed(sorted_steps: np.ndarray, g: int) -> int:
+    """Steps executed when runs sorted longest first share groups of ``g`` (a device's
+    share of a chunk: each group runs its longest; the last is padded to ``g``)."""
+    return int(g * sorted_steps[::g].sum())
 
 
 def grouped_chunk_size(steps, n_devices: int, cap: int, *,
                        waste: float = LENGTH_WASTE) -> int:
     """Runs per chunk for runs of these step counts grouped by length (longest first).
 
+    A chunk of ``b`` runs is ``n_devices`` groups of ``b / n_devices`` consecutive runs,
+    one a device, each taking its own longest run's steps (:meth:`Plan.evaluate`).
     Among multiples of ``n_devices`` up to ``cap``, those whose executed steps stay
     within ``1 + waste`` of the useful ones, the one with the least modelled time
     (executed steps weighted by ``1 + _HALF_BATCH / runs_per_device``); ``n_devices``
@@ -191,7 +196,7 @@ def grouped_chunk_size(steps, n_devices: int, cap: int, *,
     top = max(n_devices, min(int(cap), math.ceil(s.size / n_devices) * n_devices))
     best, best_cost = n_devices, math.inf
     for b in range(n_devices, top + 1, n_devices):
-        ex = _executed(s, b)
+        ex = _executed(s, b // n_devices)
         if ex > (1.0 + waste) * useful:
             continue
         cost = ex * (1.0 + _HALF_BATCH * n_devices / b)
@@ -208,11 +213,13 @@ class Plan:
     root-refinement iterations at other speeds) reuses one compiled kernel: same
     shapes, same statics, only values change.
 
-    With the default metrics (streaming) the step count is a runtime value: each call
-    sorts its runs by length and cuts them into chunks of ``chunk_size`` runs of
-    near-equal length, and each chunk takes its own longest run's steps, so a speed
-    sweep executes close to the steps its runs need (:attr:`executed_steps`,
-    :attr:`useful_steps`).  With a custom ``metric_fn`` (a stored signal, so a static
+    With the default metrics (streaming) the step count is a runtime value, one per
+    device: each call sorts its runs by length and cuts them into groups of
+    :attr:`group_size` (``chunk_size / n_devices``) runs of near-equal length, a chunk
+    being one group a device, and each group takes its own longest run's steps in its
+    device's own time loop, so a speed sweep executes close to the steps its runs need
+    (:attr:`executed_steps`, :attr:`useful_steps`) and no device waits for a longer
+    group on another.  With a custom ``metric_fn`` (a stored signal, so a static
     length) every run takes ``n_steps``.
 
     Args:
@@ -274,6 +281,7 @@ class Plan:
             chunk_size = min(int(chunk_size), int(max_batch))
         self.chunk_size = int(math.ceil(max(1, int(chunk_size)) / self.n_devices)
                               * self.n_devices)
+        self.group_size = self.chunk_size // self.n_devices
         # Placed once: the vehicle replicated on every device, the tables on the host
         # (each chunk gathers its rows there and sends them sharded in one transfer).
         mesh = batch_mesh(devices)
@@ -309,21 +317,23 @@ class Plan:
         roads = jax.tree.map(lambda x: spec((c, *x.shape[1:]), x.dtype, self._shard),
                              self._host)
         speeds = spec((c,), np.float64, self._shard)
-        steps = spec((), np.int32, self._repl)
+        steps = spec((self.n_devices,), np.int32, self._shard)
         static = (spec((n_dof(self.vehicle),), np.float64, self._repl),
                   spec((), np.float64, self._repl))
         return streaming_kernel.precompile(self._vehicle, roads, speeds, steps, self.dt,
-                                           self.smoothing, static, lowered=lowered)
+                                           self.smoothing, static, self._shard.mesh,
+                                           lowered=lowered)
 
     def _chunk(self, sel, speeds_ftps, n):
-        """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``."""
+        """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``; ``n``:
+        ``(n_devices,)`` steps, one per device's group."""
         roads = put(jax.tree.map(lambda x: x[sel], self._host), self._shard)
         speeds = put(np.asarray(speeds_ftps, float), self._shard)
         if self.runtime_steps:
-            steps = put(np.int32(n), self._repl)
+            steps = put(np.asarray(n, np.int32), self._shard)
             return streaming_kernel(self._vehicle, roads, speeds, steps, self.dt,
-                                     self.smoothing, self._static)
-        return kernel(self._vehicle, roads, speeds, self.dt, int(n), self.smoothing,
+                                     self.smoothing, self._static, self._shard.mesh)
+        return kernel(self._vehicle, roads, speeds, self.dt, int(np.max(n)), self.smoothing,
                        self.metric_fn, self._static)
 
     def n_chunks(self, n_runs: int) -> int:
@@ -333,17 +343,34 @@ class Plan:
         """The order runs are made in and each chunk's step count.
 
         Returns:
-            ``(order, chunk_steps)``: run indices, longest first with the default
-            metrics (as given otherwise), and the steps each chunk executes.
+            ``(order, group_steps)``: run indices, longest first with the default
+            metrics (as given otherwise), and ``(chunks, n_devices)`` the steps each
+            device's group of each chunk executes (0 for a group with no run: the
+            chunk's runs fill its groups in order, :attr:`group_size` each).
         """
         ti = np.asarray(terrain_index, dtype=int).ravel()
         v = np.asarray(speeds_ftps, dtype=float).ravel()
-        c = self.chunk_size
+        k, d = self.n_chunks(ti.size), self.n_devices
         if not self.runtime_steps:
-            return np.arange(ti.size), np.full(self.n_chunks(ti.size), self.n_steps)
+            return np.arange(ti.size), np.full((k, d), self.n_steps)
         steps = run_steps(self.vehicle, self.lengths_ft[ti], v, self.dt)
         order = np.argsort(-steps, kind="stable")
-        return order, steps[order][::c]
+        first = np.arange(k * d) * self.group_size  # each group's longest run
+        s = np.concatenate([steps[order], [0]])
+        return order, s[np.minimum(first, ti.size)].reshape(k, d)
+
+    def _chunk_runs(self, order, k: int, total: int) -> np.ndarray:
+        """The ``chunk_size`` run indices chunk ``k`` computes: its runs, each device's
+        group padded by repeating its last run (a group with no run repeats the chunk's
+        last: it takes 0 steps).  The static path pads the chunk as a whole."""
+        c, g = self.chunk_size, self.group_size
+        if not self.runtime_steps:
+            return order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]
+        pos = k * c + np.arange(c)
+        start = k * c + (np.arange(c) // g) * g  # the first run of each slot's group
+        last = np.where(start < total, np.minimum(start + g, total),
+                        min(k * c + c, total)) - 1
+        return order[np.where(pos < total, pos, last)]
 
     def evaluate(self, terrain_index, speeds_ftps, *, out: dict | None = None,
                  on_chunk: Callable[[int, int], None] | None = None,
@@ -369,7 +396,7 @@ class Plan:
         total = ti.size
         out = {} if out is None else out
         c = self.chunk_size
-        order, chunk_steps = self.schedule(ti, v)
+        order, group_steps = self.schedule(ti, v)
         if self.runtime_steps:
             self.useful_steps += int(run_steps(self.vehicle, self.lengths_ft[ti], v,
                                                self.dt).sum())
@@ -377,14 +404,14 @@ class Plan:
             journal.agree([order[k * c:min((k + 1) * c, total)]
                            for k in range(self.n_chunks(total))])
         for k in range(self.n_chunks(total)):
-            # The last chunk is padded by repeating its final run: one shape for all.
-            idx = order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]
+            # Padded to chunk_size (one shape for all): see _chunk_runs.
+            idx = self._chunk_runs(order, k, total)
             n_keep = min(c, total - k * c)
-            dest = idx[:n_keep]
+            dest = order[k * c:k * c + n_keep]
             done = None if journal is None else journal.get(k, dest)
             if done is None:
                 # Read back whole: gathered from every process when sharded across them.
-                res = to_host(self._chunk(ti[idx], v[idx], chunk_steps[k]))
+                res = to_host(self._chunk(ti[idx], v[idx], group_steps[k]))
                 done = {name: val[:n_keep] for name, val in res.items()}
                 if journal is not None:
                     journal.put(k, dest, done)
@@ -392,7 +419,7 @@ class Plan:
                 if name not in out:
                     out[name] = np.full(total, np.nan)
                 out[name][dest] = val
-            self.executed_steps += c * int(chunk_steps[k])
+            self.executed_steps += self.group_size * int(group_steps[k].sum())
             self.runs_made += n_keep
             if on_chunk is not None:
                 on_chunk(k * c + n_keep, total)
@@ -474,21 +501,24 @@ def estimate(plan: Plan, terrain_index, speeds_ftps) -> dict:
     """
     ti = np.asarray(terrain_index, dtype=int).ravel()
     v = np.asarray(speeds_ftps, dtype=float).ravel()
-    _, chunk_steps = plan.schedule(ti, v)
-    executed = int(plan.chunk_size * np.sum(chunk_steps))
+    _, group_steps = plan.schedule(ti, v)
+    executed = int(plan.group_size * np.sum(group_steps))
     useful = (int(run_steps(plan.vehicle, plan.lengths_ft[ti], v, plan.dt).sum())
               if plan.runtime_steps else executed)
-    rate = NOMINAL_RATE * plan.n_devices / n_dof(plan.vehicle)
+    # The devices run side by side: a chunk takes as long as its longest group.
+    rate = NOMINAL_RATE / n_dof(plan.vehicle)
+    wall_steps = plan.group_size * float(np.max(group_steps, axis=1).sum())
     return {"runs": int(ti.size), "useful_steps": useful, "executed_steps": executed,
-            "chunks": int(chunk_steps.size), "chunk_size": plan.chunk_size,
-            "devices": plan.n_devices, "estimated_s": executed / rate}
+            "chunks": int(group_steps.shape[0]), "chunk_size": plan.chunk_size,
+            "devices": plan.n_devices, "estimated_s": wall_steps / rate}
 
 
 def describe_estimate(e: dict, desc: str) -> str:
     """One line for :func:`estimate`'s result."""
     return (f"{desc}: {e['runs']} runs, {e['useful_steps'] / 1e6:.3g} M steps "
             f"({e['executed_steps'] / max(1, e['useful_steps']):.3f} x executed, "
-            f"{e['chunks']} chunk(s) of {e['chunk_size']} on {e['devices']} device(s)); "
+            f"{e['chunks']} chunk(s) of {e['chunk_size']} on {e['devices']} device(s), "
+            f"{e['chunk_size'] // e['devices']} runs a device); "
             f"about {e['estimated_s']:.2g} s of simulation, plus compiling (up to about a "
             "minute the first time, seconds once the compiled kernel is cached)")
 

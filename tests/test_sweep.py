@@ -193,6 +193,59 @@ def test_two_forced_cpu_devices_give_the_numbers_of_one(grid):
                                    err_msg=k)
 
 
+_PER_DEVICE_STEPS = r"""
+import json
+import jax
+import numpy as np
+import ridejax
+from ridejax import sweep as sw
+from ridejax.integrate import make_road, steps_for
+from ridejax.roughness import random_profile
+from ridejax.units import MPH
+assert len(jax.devices()) == 2, jax.devices()
+veh = ridejax.load_vehicle("m151a1")
+ters = [random_profile(2.0, seed=1, n_points=41, spacing_ft=1.0),
+        random_profile(3.0, seed=2, n_points=61, spacing_ft=0.5)]
+speeds = np.array([4.1234567, 7.31234567, 11.7654321, 16.0987654, 23.4567891])
+ti = np.repeat([0, 1], speeds.size)
+v = np.tile(speeds, 2) * MPH
+plan = sw.Plan(veh, ters, min_speed_mph=speeds.min(), chunk_size=4)
+order, group_steps = plan.schedule(ti, v)
+out = plan.evaluate(ti, v)
+alone = [ridejax.simulate_metrics(veh, make_road(veh, ters[i]), s) for i, s in zip(ti, v)]
+steps = [steps_for(veh, make_road(veh, ters[i]), s) for i, s in zip(ti, v)]
+print(json.dumps({"group_size": plan.group_size, "group_steps": group_steps.tolist(),
+                  "executed": plan.executed_steps, "steps": [int(n) for n in steps],
+                  "batch": {k: np.asarray(x).tolist() for k, x in out.items()},
+                  "alone": {k: [float(a[k]) for a in alone] for k in out}}))
+"""
+
+
+def test_each_device_of_a_chunk_takes_its_own_groups_steps():
+    """Two forced CPU devices, ten runs of five lengths in chunks of 4 (2 a device): the
+    runs sorted longest first fill groups of 2, each device's group takes its own
+    longest run's steps (a chunk's two devices differ; the third chunk's second group is
+    empty and takes none), executed steps are exactly that sum, and every run equals
+    the same run made alone."""
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu")
+    proc = subprocess.run([sys.executable, "-c", _PER_DEVICE_STEPS], env=env, cwd=REPO,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    r = json.loads(proc.stdout.strip().splitlines()[-1])
+    g = r["group_size"]
+    assert g == 2
+    s = sorted(r["steps"], reverse=True)  # steps_for of each run, independently
+    groups = [max(s[i:i + g]) for i in range(0, len(s), g)] + [0]  # 5 groups, 3 chunks
+    assert r["group_steps"] == [groups[0:2], groups[2:4], groups[4:6]]
+    assert groups[0] != groups[1]
+    assert r["executed"] == g * sum(groups)
+    # One step count a chunk (the longest run's on every device) would execute more.
+    assert r["executed"] < 2 * g * sum(groups[0::2])
+    for k, batch in r["batch"].items():
+        np.testing.assert_allclose(batch, r["alone"][k], rtol=RTOL, atol=0, err_msg=k)
+
+
 def test_streaming_chunk_is_bounded_by_work_not_memory():
     # The streaming kernel keeps nothing per step: the chunk is cut by MAX_CHUNK_STEPS.
     n = 20_000

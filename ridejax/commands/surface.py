@@ -348,7 +348,8 @@ def _batch_note(surface) -> str:
     refine = (f", refinement {surface.refine_s:.1f} s ({c.refine_runs} runs)"
               if c.refined else "")
     return (f"({runs} runs in one compiled kernel: {g.chunks_total} chunk(s) of "
-            f"{g.chunk_size}, {g.n_devices} device(s), {g.useful_steps:,} steps of "
+            f"{g.chunk_size}, {g.n_devices} device(s) ({g.chunk_size // g.n_devices} runs "
+            f"a device, each device its own step count), {g.useful_steps:,} steps of "
             f"{g.dt * 1e3:g} ms needed, {ratio:.3f} x executed; grid {g.wall_s:.1f} s"
             f"{refine})")
 
