@@ -8,9 +8,16 @@ that, when the cache folder is set, its traced and lowered form is serialized wi
 ``jax.export`` beside the compilation cache and loaded by later processes; the loaded
 module is then compiled through the persistent cache (a load, not a compile).
 
+Beside each exported program its compiled executable is kept too, at top level
+(:class:`_TopLevel`, ``jax.experimental.serialize_executable``): a warm process loads
+it and runs, neither lowering the exported module (0.2-0.3 s of Python for the sweep
+kernel, most of a warm ``ride``'s programs' time) nor asking the compilation cache.
+
 The key is everything the program depends on: the function, the source of every
 ridejax module (any edit makes new keys), the JAX version, the argument tree with its
-static values, and every array's shape, dtype and sharding.  Programs called eagerly go
+static values, and every array's shape, dtype and sharding; an executable's key adds
+jaxlib's version, the backend, ``XLA_FLAGS``, the compile options and the devices each
+argument is on.  Programs called eagerly go
 through here, sharded ones with their ``NamedSharding`` (under a trace, or with the
 cache off, the plain ``equinox.filter_jit`` runs).  Any failure to read or write an
 entry falls back to the plain path: the cache can only save time, never change or fail
@@ -23,6 +30,8 @@ import functools
 import hashlib
 import os
 import tempfile
+import threading
+import time
 from pathlib import Path
 
 import equinox as eqx
@@ -83,7 +92,7 @@ def _sharding_key(x) -> str:
 def _load_or_export(fun, key: str, static, treedef, leaves):
     from jax import export
 
-    path = _FOLDER[0] / f"{fun.__name__}-{key}.jaxexport"
+    path = _export_path(fun, key)
     try:
         return export.deserialize(bytearray(path.read_bytes()))
     except Exception:  # absent or damaged: export again
@@ -97,20 +106,241 @@ def _load_or_export(fun, key: str, static, treedef, leaves):
     specs = [jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=_named_sharding(x))
              for x in leaves]
     exp = export.export(jax.jit(flat))(*specs)
-    tmp = None
     try:
         blob = exp.serialize()
+    except Exception:  # an unserializable tree: not kept
+        return exp
+    _write_atomic(path, blob)  # an unwritable folder: not kept
+    return exp
+
+
+def _export_path(fun, key: str) -> Path:
+    return _FOLDER[0] / f"{fun.__name__}-{key}.jaxexport"
+
+
+_CACHE_HITS = threading.local()  # per thread: did JAX's compilation cache serve a compile
+
+
+def _on_event(event, **_):
+    if event == "/jax/compilation_cache/cache_hits":
+        _CACHE_HITS.seen = True
+
+
+jax.monitoring.register_event_listener(_on_event)
+
+LOAD_EVENT = "/ridejax/aot/executable_load_duration"
+"""The :mod:`jax.monitoring` duration event of an executable loaded by :class:`_TopLevel`
+(:func:`ridejax.xla_options.compile_stats` counts it as a compile served by the cache)."""
+
+
+def _write_atomic(path: Path, blob: bytes) -> None:
+    """``blob`` into ``path`` through a temporary file beside it (never a partial file);
+    any failure (an unwritable folder) leaves nothing behind and is not raised."""
+    tmp = None
+    try:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
         with os.fdopen(fd, "wb") as f:
             f.write(blob)
         os.replace(tmp, path)
-    except Exception:  # an unwritable folder or an unserializable tree: not kept
+    except Exception:
         if tmp is not None:
             try:
                 os.unlink(tmp)
             except OSError:
                 pass
-    return exp
+
+
+def _placement(x) -> str:
+    """Where an argument lives, for an executable's key: its devices and layout."""
+    s = getattr(x, "sharding", None)
+    # A spec without a sharding is compiled for the default device, where an array
+    # made without one lives too.
+    ids = [jax.devices()[0].id] if s is None else sorted(d.id for d in s.device_set)
+    return f"{getattr(s, 'spec', '')}@{ids}"
+
+
+@functools.cache
+def _lapack_ready() -> bool:
+    """Whether LAPACK's function table is set up, as JAX does when it lowers a call of
+    it (a linear solve).  A loaded executable skips that lowering, and its LAPACK calls
+    would jump through an empty table (a crash): without this, no executable calling
+    LAPACK is loaded."""
+    try:
+        from jax._src.lax.linalg import initialize_lapack  # private: may move
+    except ImportError:  # pragma: no cover
+        return False
+    initialize_lapack()
+    return True
+
+
+def _keepable(exp) -> bool:
+    """Whether an exported program's executable may be kept and loaded: it calls no
+    external code but LAPACK's (set up by :func:`_lapack_ready`; anything else, a host
+    callback or a library JAX sets up when lowering, goes the compiled way)."""
+    import re
+
+    if b"custom_call" not in exp.mlir_module_serialized:  # cheap: most have none
+        return True
+    targets = set(re.findall(r"custom_call @(\w+)", exp.mlir_module()))
+    return all(t.startswith("lapack_") for t in targets) and _lapack_ready()
+
+
+@functools.cache
+def _host_cpu() -> str:
+    """The processor executables are compiled for (XLA:CPU targets the host's
+    instruction set): its model and feature flags, so that a cache folder shared with
+    another machine never hands one over."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            lines = [ln for ln in f.read().splitlines()
+                     if ln.startswith(("model name", "flags", "Features"))]
+        info = "|".join(dict.fromkeys(lines))
+    except OSError:  # not Linux
+        info = ""
+    return hashlib.sha256(f"{platform.machine()}|{platform.processor()}|{info}".encode()
+                          ).hexdigest()[:16]
+
+
+def _execution_devices(leaves) -> list:
+    """The devices a program over these arguments runs on, in its mesh's order (the
+    widest argument's: a sharded batch's mesh; else the one device it is on)."""
+    best: list = []
+    for x in leaves:
+        s = getattr(x, "sharding", None)
+        if s is None:
+            continue
+        devs = (list(s.mesh.devices.flat) if isinstance(s, jax.sharding.NamedSharding)
+                else sorted(s.device_set, key=lambda d: d.id))
+        if len(devs) > len(best):
+            best = devs
+    return best or [jax.devices()[0]]
+
+
+class _TopLevel:
+    """An exported program called at top level, through its executable kept on disk.
+
+    The first call for a placement of the arguments loads the executable from
+    ``base``'s file for that placement (``jax.experimental.serialize_executable``), or
+    else lowers and compiles ``jitted`` (through JAX's persistent cache) and writes the
+    executable there.  A file that cannot be read or loaded is compiled again; one that
+    cannot be written is not kept.  Thread-safe (a compile-ahead thread and the caller
+    may ask at once: one of them compiles).
+    """
+
+    def __init__(self, exp, options, base: Path, quick: bool):
+        # ``options()``: the compile options, asked only to compile (for the quick ones
+        # XLA is probed with two small programs, which a loading process need not do);
+        # ``quick`` stands for them in the key.
+        self.exp, self.options, self.base, self.quick = exp, options, base, quick
+        self._jitted = None
+        self.compiled: dict[tuple, object] = {}
+        self.lock = threading.Lock()
+        self.keep: bool | None = None  # _keepable(exp), asked at the first call
+        self.loaded: set = set()  # executables read from disk, not yet run once
+
+    def jitted(self):
+        if self._jitted is None:
+            self._jitted = jax.jit(self.exp.call, compiler_options=self.options())
+        return self._jitted
+
+    def _path(self, where: tuple, devices: list) -> Path:
+        import jaxlib
+
+        sig = (self.base.name, jaxlib.__version__, jax.default_backend(),
+               jax.devices()[0].client.platform_version, _host_cpu(),
+               os.environ.get("XLA_FLAGS", ""), self.quick, where,
+               tuple(d.id for d in devices))
+        h = hashlib.sha256(repr(sig).encode()).hexdigest()[:40]
+        return self.base.parent / f"{self.base.name.split('-')[0]}-{h}.xlaexe"
+
+    def _load(self, path: Path, devices: list):
+        from jax.experimental.serialize_executable import deserialize_and_load
+
+        t0 = time.perf_counter()
+        try:
+            blob = path.read_bytes()
+        except OSError:
+            return None
+        try:
+            c = deserialize_and_load(blob, self.exp.in_tree, self.exp.out_tree,
+                                     execution_devices=devices)
+        except Exception:  # damaged, or from another runtime: compile again
+            return None
+        jax.monitoring.record_event_duration_secs(LOAD_EVENT, time.perf_counter() - t0)
+        return c
+
+    def _compile(self, path: Path | None, leaves, lowered):
+        from jax.experimental.serialize_executable import serialize
+
+        low = self.jitted().lower(*leaves)
+        if lowered is not None:
+            lowered()
+        _CACHE_HITS.seen = False
+        c = low.compile()
+        # An executable JAX loaded from its cache does not serialize whole (jaxlib
+        # 0.10.2: the copy's kernels are missing, "Function ... not found" when run):
+        # only a fresh compile is kept.
+        if path is None or _CACHE_HITS.seen:
+            return c
+        try:
+            blob, _, _ = serialize(c)
+        except Exception:  # not serializable here: kept in this process only
+            return c
+        _write_atomic(path, blob)
+        return c
+
+    def compiled_for(self, leaves, lowered=None):
+        """The executable for these arguments (arrays or specs with their sharding).
+
+        ``lowered``: called once no Python work is left (after the lowering, before
+        XLA's compile; before an executable kept on disk is read; at the end when this
+        process has it already)."""
+        where = tuple(_placement(x) for x in leaves)
+        c = self.compiled.get(where)
+        if c is None:
+            with self.lock:
+                c = self.compiled.get(where)
+                if c is None:
+                    if self.keep is None:
+                        self.keep = _keepable(self.exp)
+                    devices = _execution_devices(leaves)
+                    path = self._path(where, devices) if self.keep else None
+                    if lowered is not None and path is not None and path.exists():
+                        # Nothing to lower: the waiting thread may go on now.
+                        lowered()
+                        lowered = None
+                    c = None if path is None else self._load(path, devices)
+                    if c is None:
+                        c, lowered = self._compile(path, leaves, lowered), None
+                    else:
+                        self.loaded.add(c)
+                    self.compiled[where] = c
+        if lowered is not None:
+            lowered()
+        return c
+
+    def __call__(self, *leaves):
+        c = self.compiled_for(leaves)
+        if c not in self.loaded:
+            return c(*leaves)
+        try:
+            out = c(*leaves)
+        except jax.errors.JaxRuntimeError:
+            # A kept executable that does not run here (it was loaded, so the program
+            # itself compiled and ran before): drop it and compile the program.
+            where = tuple(_placement(x) for x in leaves)
+            with self.lock:
+                self.loaded.discard(c)
+                try:
+                    self._path(where, _execution_devices(leaves)).unlink()
+                except OSError:
+                    pass
+                self.compiled[where] = c = self.jitted().lower(*leaves).compile()
+            return c(*leaves)
+        self.loaded.discard(c)  # it ran: from now on called directly
+        return out
 
 
 def top_level() -> bool:
@@ -161,11 +391,12 @@ def kept(fun=None, *, once: bool = False):
                 tuple((x.shape, x.dtype, _sharding_key(x)) for x in leaves))
         if fast not in _LOADED:
             try:
-                exp = _load_or_export(fun, _key(fun, static, treedef, leaves), static,
-                                      treedef, leaves)
-                _LOADED[fast] = {top: jax.jit(exp.call, compiler_options=quick()
-                                              if once and top else None)
-                                 for top in (True, False)}
+                key = _key(fun, static, treedef, leaves)
+                exp = _load_or_export(fun, key, static, treedef, leaves)
+                _LOADED[fast] = {
+                    True: _TopLevel(exp, lambda: quick() if once else None,
+                                    _export_path(fun, key), once),
+                    False: jax.jit(exp.call)}
             except Exception:  # e.g. a tree jax.export cannot describe
                 _LOADED[fast] = None
         return _LOADED[fast], leaves
@@ -197,11 +428,9 @@ def kept(fun=None, *, once: bool = False):
             return False
         # Arrays as given (a committed one lowers to another module than a spec without
         # a sharding), specs with their sharding.
-        low = run[True].lower(*[x if eqx.is_array(x) else jax.ShapeDtypeStruct(
-            x.shape, x.dtype, sharding=_named_sharding(x)) for x in leaves])
-        if lowered is not None:
-            lowered()
-        low.compile()
+        given = [x if eqx.is_array(x) else jax.ShapeDtypeStruct(
+            x.shape, x.dtype, sharding=_named_sharding(x)) for x in leaves]
+        run[True].compiled_for(given, lowered)
         return True
 
     call.precompile = precompile

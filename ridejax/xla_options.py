@@ -201,8 +201,9 @@ class CompileStats:
     """What JAX spent on making programs, from its monitoring events (s, counts).
 
     ``trace_s`` tracing to jaxprs, ``lower_s`` lowering to StableHLO, ``compile_s``
-    XLA compiles and persistent-cache loads (``cache_hits`` of the ``compiles``
-    requests were loaded, ``cache_misses`` compiled and written).  ``background_s``:
+    XLA compiles and persistent-cache loads, and the executables ridejax keeps itself
+    (:mod:`ridejax._aot`) loaded (``cache_hits`` of the ``compiles`` requests were
+    loaded, ``cache_misses`` compiled and written).  ``background_s``:
     the part of those seconds spent on threads other than the main one (a kernel
     compiled ahead, :mod:`ridejax._ahead`), alongside the main thread's work.
     """
@@ -247,7 +248,16 @@ def compile_stats() -> CompileStats:
         counts = {"/jax/compilation_cache/cache_hits": "cache_hits",
                   "/jax/compilation_cache/cache_misses": "cache_misses"}
 
+        from . import _aot
+
         def on_duration(event, secs, **_):
+            if event == _aot.LOAD_EVENT:  # an executable kept by ridejax, loaded
+                with stats._lock:
+                    stats.compiles += 1
+                    stats.cache_hits += 1
+                    stats.compile_s += secs
+                    if threading.current_thread() is not threading.main_thread():
+                        stats.background_s += secs
             if event in durations:
                 n, t = durations[event]
                 with stats._lock:

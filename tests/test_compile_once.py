@@ -250,11 +250,49 @@ def test_a_second_process_loads_what_the_first_compiled(two_processes):
     assert first.returncode == 0 and second.returncode == 0, first.stderr + second.stderr
     t1, t2 = _timings(first.stderr), _timings(second.stderr)
     assert t1["hits"] == 0 and t1["programs"] > 0
-    assert t2["hits"] == t2["programs"] == t1["programs"]
+    # Every program of the second is loaded; it asks for no more than the first
+    # compiled (fewer: the compile-option probes are run only to compile).
+    assert 0 < t2["hits"] == t2["programs"] <= t1["programs"]
     a, b = json.loads(first.stdout), json.loads(second.stdout)
     for k in ("peak_g", "rms_g", "absorbed_power_w", "absorbed_power_psd_w"):
         assert a[k] == b[k]
     assert any(cache.iterdir())
+
+
+def test_a_second_process_runs_the_kept_executables_without_lowering(two_processes):
+    """The first process kept each top-level program's executable beside its export
+    (``*.xlaexe``); the second lowered none of them: its lowerings are the few programs
+    that are not kept (the compile-option probes), against the first's."""
+    cache, first, second = two_processes
+    kept = list((cache / "exported").glob("*.xlaexe"))
+    assert len(kept) >= 4, sorted(p.name for p in (cache / "exported").iterdir())
+    line = lambda r: next(x for x in r.stderr.splitlines() if x.startswith("timings:"))  # noqa: E731
+    lowering = lambda r: float(line(r).split("lowering ")[1].split()[0].rstrip(","))  # noqa: E731
+    assert lowering(second) < 0.15 * lowering(first), (line(first), line(second))
+
+
+def test_a_kept_executable_that_does_not_run_is_dropped_and_compiled(tmp_path, monkeypatch):
+    """An executable read from the folder that fails when run (JAX's runtime error) is
+    removed and the program compiled: the call gives the compiled program's numbers."""
+    from ridejax import _aot
+
+    class Broken:
+        def __call__(self, *args):
+            raise jax.errors.JaxRuntimeError("NOT_FOUND: Function fusion not found")
+
+    _aot.set_folder(tmp_path)
+    try:
+        want = ridejax.simulate_metrics(VEH, make_road(VEH, BUMPS), 10.0 * MPH)
+        files = list(tmp_path.glob("*.xlaexe"))
+        assert files
+        _aot.set_folder(tmp_path)  # a new process: nothing loaded yet
+        monkeypatch.setattr(_aot._TopLevel, "_load", lambda self, path, devices: Broken())
+        got = ridejax.simulate_metrics(VEH, make_road(VEH, BUMPS), 10.0 * MPH)
+    finally:
+        _aot.set_folder(None)
+    for k in want:
+        assert float(got[k]) == float(want[k]), k
+    assert not any(f.exists() for f in files)  # dropped (and not written again here)
 
 
 @pytest.mark.slow  # slow: over 15 s; the default suite must fit 10 min on 2 cores (README, Tests)
@@ -271,9 +309,10 @@ def test_a_damaged_cache_warns_and_compiles(two_processes, tmp_path):
     cache, first, _ = two_processes
     bad = tmp_path / "bad"
     bad.mkdir()
-    for f in cache.iterdir():
+    for f in cache.rglob("*"):  # JAX's entries, the exports and the kept executables
         if f.is_file():
-            (bad / f.name).write_bytes(b"not an executable" + f.read_bytes()[:50])
+            (bad / f.relative_to(cache)).parent.mkdir(parents=True, exist_ok=True)
+            (bad / f.relative_to(cache)).write_bytes(b"not an executable" + f.read_bytes()[:50])
     r = _cli(["ride", "--json"], bad)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["peak_g"] == json.loads(first.stdout)["peak_g"]

@@ -46,6 +46,19 @@ def _interrupt(argv: list[str], after_s: float):
     return p.returncode, out, err
 
 
+def _uninterrupted_s(argv: list[str]) -> float:
+    """Seconds from the child's "ready" to its exit, not interrupted."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env.pop("PYTEST_CURRENT_TEST", None)
+    p = subprocess.Popen([sys.executable, "-c", _CHILD, *argv], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    assert p.stderr.readline().strip() == "ready"
+    t0 = time.perf_counter()
+    p.communicate(timeout=300)
+    assert p.returncode == 0
+    return time.perf_counter() - t0
+
+
 @pytest.mark.parametrize("after_s", [1.0, 4.0])
 def test_ctrl_c_during_a_ride_exits_130_without_a_crash(after_s):
     rc, out, err = _interrupt(["ride", "m151a1", "RAND300", "--speed", "0.1", "--json"],
@@ -58,9 +71,13 @@ def test_ctrl_c_during_a_ride_exits_130_without_a_crash(after_s):
 
 @pytest.mark.slow
 def test_ctrl_c_six_times():
+    argv = ["ride", "m151a1", "RAND300", "--speed", "0.1"]
+    whole = min(_uninterrupted_s(argv) for _ in range(2))  # the second one warm
+    assert whole > 1.0
     for k in range(6):
-        rc, out, err = _interrupt(["ride", "m151a1", "RAND300", "--speed", "0.1"],
-                                  0.5 + 1.0 * k)  # the whole ride takes ~7 s warm
+        # Spread over the ride's own duration, measured first (fixed times missed it once
+        # the ride got faster): the last interrupt at 0.7 of it, a margin for the load.
+        rc, out, err = _interrupt(argv, 0.5 + (0.7 * whole - 0.5) * k / 5)
         assert rc == 130 and "interrupted" in err and "Traceback" not in err, (k, rc, err)
 
 
