@@ -163,8 +163,8 @@ def _placement(x) -> str:
 def _lapack_ready() -> bool:
     """Whether LAPACK's function table is set up, as JAX does when it lowers a call of
     it (a linear solve).  A loaded executable skips that lowering, and its LAPACK calls
-    would jump through an empty table (a crash): without this, no executable calling
-    LAPACK is loaded."""
+    would jump through an empty table (a crash): without this, no executable is
+    loaded."""
     try:
         from jax._src.lax.linalg import initialize_lapack  # private: may move
     except ImportError:  # pragma: no cover
@@ -174,15 +174,15 @@ def _lapack_ready() -> bool:
 
 
 def _keepable(exp) -> bool:
-    """Whether an exported program's executable may be kept and loaded: it calls no
-    external code but LAPACK's (set up by :func:`_lapack_ready`; anything else, a host
-    callback or a library JAX sets up when lowering, goes the compiled way)."""
+    """Whether an exported program's executable may be kept: it calls no external code
+    but LAPACK's (set up by :func:`_lapack_ready` before any load; anything else, a
+    host callback or a library JAX sets up when lowering, is compiled every time)."""
     import re
 
     if b"custom_call" not in exp.mlir_module_serialized:  # cheap: most have none
         return True
     targets = set(re.findall(r"custom_call @(\w+)", exp.mlir_module()))
-    return all(t.startswith("lapack_") for t in targets) and _lapack_ready()
+    return all(t.startswith("lapack_") for t in targets)
 
 
 @functools.cache
@@ -237,7 +237,7 @@ class _TopLevel:
         self._jitted = None
         self.compiled: dict[tuple, object] = {}
         self.lock = threading.Lock()
-        self.keep: bool | None = None  # _keepable(exp), asked at the first call
+        self.keep: bool | None = None  # _keepable(exp), asked before writing
         self.loaded: set = set()  # executables read from disk, not yet run once
 
     def jitted(self):
@@ -284,6 +284,10 @@ class _TopLevel:
         # only a fresh compile is kept.
         if path is None or _CACHE_HITS.seen:
             return c
+        if self.keep is None:  # the module's text: only in a process that compiles
+            self.keep = _keepable(self.exp)
+        if not self.keep:
+            return c
         try:
             blob, _, _ = serialize(c)
         except Exception:  # not serializable here: kept in this process only
@@ -303,10 +307,10 @@ class _TopLevel:
             with self.lock:
                 c = self.compiled.get(where)
                 if c is None:
-                    if self.keep is None:
-                        self.keep = _keepable(self.exp)
                     devices = _execution_devices(leaves)
-                    path = self._path(where, devices) if self.keep else None
+                    # Any kept file was judged keepable when written (_compile); loading
+                    # needs only LAPACK's table, which a process sets up once, cheaply.
+                    path = self._path(where, devices) if _lapack_ready() else None
                     if lowered is not None and path is not None and path.exists():
                         # Nothing to lower: the waiting thread may go on now.
                         lowered()
