@@ -163,8 +163,8 @@ def _placement(x) -> str:
 def _lapack_ready() -> bool:
     """Whether LAPACK's function table is set up, as JAX does when it lowers a call of
     it (a linear solve).  A loaded executable skips that lowering, and its LAPACK calls
-    would jump through an empty table (a crash): without this, no executable is
-    loaded."""
+    would jump through an empty table (a crash): without this, no executable calling
+    LAPACK is loaded."""
     try:
         from jax._src.lax.linalg import initialize_lapack  # private: may move
     except ImportError:  # pragma: no cover
@@ -218,6 +218,24 @@ def _execution_devices(leaves) -> list:
     return best or [jax.devices()[0]]
 
 
+def _executable_path(base: Path, quick: bool, where: tuple, devices: list) -> Path:
+    """The kept executable of export ``base`` for arguments placed ``where``."""
+    import jaxlib
+
+    sig = (base.name, jaxlib.__version__, jax.default_backend(),
+           jax.devices()[0].client.platform_version, _host_cpu(),
+           os.environ.get("XLA_FLAGS", ""), quick, where, tuple(d.id for d in devices))
+    h = hashlib.sha256(repr(sig).encode()).hexdigest()[:40]
+    return base.parent / f"{base.name.split('-')[0]}-{h}.xlaexe"
+
+
+def _given(leaves) -> list:
+    """Arrays as given (a committed one lowers to another module than a spec without a
+    sharding), specs with their sharding."""
+    return [x if eqx.is_array(x) else jax.ShapeDtypeStruct(
+        x.shape, x.dtype, sharding=_named_sharding(x)) for x in leaves]
+
+
 class _TopLevel:
     """An exported program called at top level, through its executable kept on disk.
 
@@ -246,14 +264,7 @@ class _TopLevel:
         return self._jitted
 
     def _path(self, where: tuple, devices: list) -> Path:
-        import jaxlib
-
-        sig = (self.base.name, jaxlib.__version__, jax.default_backend(),
-               jax.devices()[0].client.platform_version, _host_cpu(),
-               os.environ.get("XLA_FLAGS", ""), self.quick, where,
-               tuple(d.id for d in devices))
-        h = hashlib.sha256(repr(sig).encode()).hexdigest()[:40]
-        return self.base.parent / f"{self.base.name.split('-')[0]}-{h}.xlaexe"
+        return _executable_path(self.base, self.quick, where, devices)
 
     def _load(self, path: Path, devices: list):
         from jax.experimental.serialize_executable import deserialize_and_load
@@ -309,8 +320,10 @@ class _TopLevel:
                 if c is None:
                     devices = _execution_devices(leaves)
                     # Any kept file was judged keepable when written (_compile); loading
-                    # needs only LAPACK's table, which a process sets up once, cheaply.
-                    path = self._path(where, devices) if _lapack_ready() else None
+                    # one that calls LAPACK needs its table (set up once: ~0.1 s).
+                    lapack = b"lapack_" in self.exp.mlir_module_serialized
+                    path = (self._path(where, devices)
+                            if not lapack or _lapack_ready() else None)
                     if lowered is not None and path is not None and path.exists():
                         # Nothing to lower: the waiting thread may go on now.
                         lowered()
@@ -427,15 +440,26 @@ def kept(fun=None, *, once: bool = False):
         """
         if _FOLDER[0] is None:
             return False
+        if lowered is not None and _kept_on_disk(args):
+            # Only a load is left (the export is read first): the waiting thread goes on.
+            lowered()
+            lowered = None
         run, leaves = loaded(args, _array_or_spec)
         if run is None:
             return False
-        # Arrays as given (a committed one lowers to another module than a spec without
-        # a sharding), specs with their sharding.
-        given = [x if eqx.is_array(x) else jax.ShapeDtypeStruct(
-            x.shape, x.dtype, sharding=_named_sharding(x)) for x in leaves]
-        run[True].compiled_for(given, lowered)
+        run[True].compiled_for(_given(leaves), lowered)
         return True
+
+    def _kept_on_disk(args) -> bool:
+        try:
+            dyn, static = eqx.partition(args, _array_or_spec)
+            leaves, treedef = jax.tree.flatten(dyn)
+            given = _given(leaves)
+            base = _export_path(fun, _key(fun, static, treedef, leaves))
+            return _executable_path(base, once, tuple(_placement(x) for x in given),
+                                    _execution_devices(given)).exists()
+        except Exception:  # e.g. a tree that cannot be keyed: the plain path decides
+            return False
 
     call.precompile = precompile
     return call
