@@ -26,6 +26,7 @@ a run.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
@@ -256,7 +257,7 @@ class _TopLevel:
         self.compiled: dict[tuple, object] = {}
         self.lock = threading.Lock()
         self.keep: bool | None = None  # _keepable(exp), asked before writing
-        self.loaded: set = set()  # executables read from disk, not yet run once
+        self.loaded: dict = {}  # executables read from disk, not yet run once: their files
 
     def jitted(self):
         if self._jitted is None:
@@ -332,7 +333,7 @@ class _TopLevel:
                     if c is None:
                         c, lowered = self._compile(path, leaves, lowered), None
                     else:
-                        self.loaded.add(c)
+                        self.loaded[c] = path
                     self.compiled[where] = c
         if lowered is not None:
             lowered()
@@ -347,16 +348,13 @@ class _TopLevel:
         except jax.errors.JaxRuntimeError:
             # A kept executable that does not run here (it was loaded, so the program
             # itself compiled and ran before): drop it and compile the program.
-            where = tuple(_placement(x) for x in leaves)
             with self.lock:
-                self.loaded.discard(c)
-                try:
-                    self._path(where, _execution_devices(leaves)).unlink()
-                except OSError:
-                    pass
-                self.compiled[where] = c = self.jitted().lower(*leaves).compile()
+                with contextlib.suppress(OSError):
+                    self.loaded.pop(c).unlink()
+                c = self._compile(None, leaves, None)
+                self.compiled[tuple(_placement(x) for x in leaves)] = c
             return c(*leaves)
-        self.loaded.discard(c)  # it ran: from now on called directly
+        self.loaded.pop(c, None)  # it ran: from now on called directly
         return out
 
 
@@ -398,8 +396,7 @@ def kept(fun=None, *, once: bool = False):
         or exported and kept), jitted at top level (with the quick options when
         ``once``) and nested; None under a trace or where it cannot be exported (the
         plain path then)."""
-        dyn, static = eqx.partition(args, is_leaf)
-        leaves, treedef = jax.tree.flatten(dyn)
+        static, treedef, leaves = _flat(args, is_leaf)
         if any(isinstance(x, jax.core.Tracer) for x in leaves):  # under a trace
             return None, leaves
         # The dict key is cheap to build (hashable pieces); the file key (a digest of
@@ -452,8 +449,7 @@ def kept(fun=None, *, once: bool = False):
 
     def _kept_on_disk(args) -> bool:
         try:
-            dyn, static = eqx.partition(args, _array_or_spec)
-            leaves, treedef = jax.tree.flatten(dyn)
+            static, treedef, leaves = _flat(args, _array_or_spec)
             given = _given(leaves)
             base = _export_path(fun, _key(fun, static, treedef, leaves))
             return _executable_path(base, once, tuple(_placement(x) for x in given),
@@ -463,6 +459,14 @@ def kept(fun=None, *, once: bool = False):
 
     call.precompile = precompile
     return call
+
+
+def _flat(args, is_leaf):
+    """``(static, treedef, leaves)``: ``args`` split into its static part and the flat
+    leaves ``is_leaf`` picks (what a program's keys are made of)."""
+    dyn, static = eqx.partition(args, is_leaf)
+    leaves, treedef = jax.tree.flatten(dyn)
+    return static, treedef, leaves
 
 
 def _array_or_spec(x) -> bool:

@@ -242,27 +242,23 @@ def compile_stats() -> CompileStats:
         from jax import monitoring
 
         stats = CompileStats()
+        from . import _aot
+
         durations = {"/jax/core/compile/jaxpr_trace_duration": ("traces", "trace_s"),
                      "/jax/core/compile/jaxpr_to_mlir_module_duration": ("lowerings", "lower_s"),
-                     "/jax/core/compile/backend_compile_duration": ("compiles", "compile_s")}
+                     "/jax/core/compile/backend_compile_duration": ("compiles", "compile_s"),
+                     _aot.LOAD_EVENT: ("compiles", "compile_s")}
         counts = {"/jax/compilation_cache/cache_hits": "cache_hits",
                   "/jax/compilation_cache/cache_misses": "cache_misses"}
 
-        from . import _aot
-
         def on_duration(event, secs, **_):
-            if event == _aot.LOAD_EVENT:  # an executable kept by ridejax, loaded
-                with stats._lock:
-                    stats.compiles += 1
-                    stats.cache_hits += 1
-                    stats.compile_s += secs
-                    if threading.current_thread() is not threading.main_thread():
-                        stats.background_s += secs
             if event in durations:
                 n, t = durations[event]
                 with stats._lock:
                     setattr(stats, n, getattr(stats, n) + 1)
                     setattr(stats, t, getattr(stats, t) + secs)
+                    if event == _aot.LOAD_EVENT:  # a kept executable: the cache served it
+                        stats.cache_hits += 1
                     if threading.current_thread() is not threading.main_thread():
                         stats.background_s += secs
 
