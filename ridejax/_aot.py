@@ -174,6 +174,17 @@ def _lapack_ready() -> bool:
     return True
 
 
+def _past_jax_cache():
+    """A context in which this thread's compiles write nothing to JAX's persistent
+    cache (an executable it would serve could not be kept, :meth:`_TopLevel._compile`),
+    or a no-op where JAX has no such thread-local setting."""
+    try:
+        from jax._src.config import persistent_cache_min_compile_time_secs as min_s  # private
+        return min_s(float("inf"))
+    except (ImportError, TypeError):  # pragma: no cover
+        return contextlib.nullcontext()
+
+
 def _keepable(exp) -> bool:
     """Whether an exported program's executable may be kept: it calls no external code
     but LAPACK's (set up by :func:`_lapack_ready` before any load; anything else, a
@@ -289,16 +300,18 @@ class _TopLevel:
         low = self.jitted().lower(*leaves)
         if lowered is not None:
             lowered()
-        _CACHE_HITS.seen = False
-        c = low.compile()
-        # An executable JAX loaded from its cache does not serialize whole (jaxlib
-        # 0.10.2: the copy's kernels are missing, "Function ... not found" when run):
-        # only a fresh compile is kept.
-        if path is None or _CACHE_HITS.seen:
-            return c
-        if self.keep is None:  # the module's text: only in a process that compiles
+        if path is not None and self.keep is None:  # the module's text: only to compile
             self.keep = _keepable(self.exp)
-        if not self.keep:
+        keep = path is not None and self.keep
+        # An executable JAX loaded from its cache does not serialize whole (jaxlib
+        # 0.10.2: the copy's kernels are missing, "Function ... not found" when run), so
+        # JAX's cache is given no copy of one to be kept: else a program exported again
+        # (a new ridejax) would find JAX's copy, never be kept, and every later process
+        # would pay JAX's slower load.  (The kept file is the cache for these.)
+        with _past_jax_cache() if keep else contextlib.nullcontext():
+            _CACHE_HITS.seen = False
+            c = low.compile()
+        if not keep or _CACHE_HITS.seen:
             return c
         try:
             blob, _, _ = serialize(c)

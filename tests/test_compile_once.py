@@ -271,6 +271,27 @@ def test_a_second_process_runs_the_kept_executables_without_lowering(two_process
     assert lowering(second) < 0.15 * lowering(first), (line(first), line(second))
 
 
+def test_programs_exported_again_are_kept_again(two_processes, tmp_path):
+    """A new ridejax makes its exports again (their key holds the package's source),
+    while JAX's cache may still hold executables for the same programs.  An executable
+    loaded from JAX's cache cannot be kept (jaxlib 0.10.2), so a program to be kept is
+    compiled past that cache: the process after the exports are gone keeps as many
+    executables as the first did."""
+    import shutil
+
+    cache, first, _ = two_processes
+    copy = tmp_path / "cache"
+    shutil.copytree(cache, copy)
+    kept = sorted(p.name for p in (copy / "exported").glob("*.xlaexe"))
+    for p in (copy / "exported").iterdir():
+        if p.suffix in (".xlaexe", ".jaxexport"):
+            p.unlink()
+    again = _cli(["ride", "--json", "--timings"], copy)
+    assert again.returncode == 0, again.stderr
+    assert sorted(p.name for p in (copy / "exported").glob("*.xlaexe")) == kept
+    assert json.loads(again.stdout)["peak_g"] == json.loads(first.stdout)["peak_g"]
+
+
 def test_a_kept_executable_that_does_not_run_is_dropped_and_compiled(tmp_path, monkeypatch):
     """An executable read from the folder that fails when run (JAX's runtime error) is
     removed and the program compiled: the call gives the compiled program's numbers."""
