@@ -170,8 +170,47 @@ def _lapack_ready() -> bool:
         from jax._src.lax.linalg import initialize_lapack  # private: may move
     except ImportError:  # pragma: no cover
         return False
-    initialize_lapack()
+    import sys
+
+    if "scipy.linalg" in sys.modules:
+        initialize_lapack()
+        return True
+    # jaxlib takes LAPACK's and BLAS's function pointers from SciPy's two Cython
+    # modules, and importing them imports all of scipy.linalg first (0.2 s, in every
+    # warm process that loads the static solve).  The two extensions alone load in
+    # ~10 ms; they are then taken out of sys.modules again, so that a later import of
+    # scipy.linalg goes its usual way (the library stays loaded: the pointers hold).
+    names = ("scipy.linalg.cython_blas", "scipy.linalg.cython_lapack")
+    try:
+        _load_extensions_alone(names)
+        initialize_lapack()
+    except Exception:  # noqa: BLE001 - a layout we do not know: the usual way
+        for n in names:
+            sys.modules.pop(n, None)
+        initialize_lapack()
+    finally:
+        for n in names:
+            sys.modules.pop(n, None)
     return True
+
+
+def _load_extensions_alone(names) -> None:
+    """Load extension modules ``names`` (``package.sub.mod``) into ``sys.modules``
+    without running their packages' ``__init__``."""
+    import importlib.machinery
+    import importlib.util
+    import sys
+
+    for full in names:
+        top, *mid, leaf = full.split(".")
+        folder = Path(importlib.util.find_spec(top).submodule_search_locations[0], *mid)
+        suffixes = importlib.machinery.EXTENSION_SUFFIXES
+        path = next(folder / (leaf + s) for s in suffixes if (folder / (leaf + s)).exists())
+        loader = importlib.machinery.ExtensionFileLoader(full, str(path))
+        spec = importlib.util.spec_from_file_location(full, path, loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[full] = mod
+        loader.exec_module(mod)
 
 
 def _past_jax_cache():
