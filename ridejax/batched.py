@@ -172,23 +172,34 @@ def kernel(vehicle, roads, speeds, dt, n_steps, smoothing, metric_fn, static):
 
 @kept
 def streaming_kernel(vehicle, roads, speeds, n_steps, dt, smoothing, static, mesh):
-    """The default metrics, each device's runs taking that device's step count.
+    """The default metrics, each group of runs taking its own step count.
 
     ``roads`` and ``speeds`` have the call's ``B`` runs, laid over ``mesh``'s axis
-    ``"batch"`` (``B / D`` a device); ``n_steps`` is ``(D,)`` int32, laid the same way:
-    device ``d`` steps its runs ``n_steps[d]`` times, in a time loop of its own
-    (``jax.shard_map``: no device waits for another's loop, nothing is exchanged), so a
-    call can hold runs of different lengths on different devices.  One trace per shape;
-    the step counts are data.
+    ``"batch"`` (``B / D`` a device); ``n_steps`` is ``(D G,)`` int32, laid the same way,
+    so each device holds ``G`` step counts: device ``d`` steps its runs as ``G`` groups
+    of ``B / (D G)`` consecutive runs, one group after the other, group ``g`` taking
+    ``n_steps[d G + g]`` steps, in a time loop of its own (``jax.shard_map``: no device
+    waits for another's loop, nothing is exchanged), so a call can hold runs of
+    different lengths, and a device can take several short groups while another takes
+    one long one.  One trace per shape; the step counts are data.
     """
     _TRACES[0] += 1  # runs at trace time only
     arrays, rest = eqx.partition(vehicle, eqx.is_array)
 
     def local(arrays, roads, speeds, n, static):
         veh = eqx.combine(arrays, rest)
-        run = lambda r, v: metrics_run(veh, r, v, dt, n[0], smoothing,  # noqa: E731
-                                       static=static)
-        return jax.vmap(run)(roads, speeds)
+
+        def group(r, v, k):
+            run = lambda r_, v_: metrics_run(veh, r_, v_, dt, k, smoothing,  # noqa: E731
+                                             static=static)
+            return jax.vmap(run)(r, v)
+
+        g = n.shape[0]
+        if g == 1:
+            return group(roads, speeds, n[0])
+        split = lambda x: x.reshape((g, x.shape[0] // g) + x.shape[1:])  # noqa: E731
+        out = jax.lax.map(lambda a: group(*a), (jax.tree.map(split, roads), split(speeds), n))
+        return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), out)
 
     runs, shared = jax.sharding.PartitionSpec("batch"), jax.sharding.PartitionSpec()
     # check_vma off: the loop carry starts replicated and becomes per-device after the

@@ -262,6 +262,8 @@ _GRID_WORDS = {
     "runtime_steps": "the kernel (RIDEJAX_SWEEP_PADDED)",
     "n_steps": "the steps per run",
     "chunk_size": "the chunk size (give --chunk-size / chunk_size= as the journal's)",
+    "slots": "the groups a device takes per chunk (give --chunk-size as the journal's "
+             "to make it one)",
     "chunks": "the number of chunks",
     "devices": "the number of devices (on CPU, XLA_FLAGS="
                "--xla_force_host_platform_device_count=N sets it)",
@@ -432,6 +434,7 @@ def grid_fingerprint(plan, speeds_mph, n_runs: int) -> dict:
         "runtime_steps": bool(plan.runtime_steps),
         "n_steps": int(plan.n_steps),
         "chunk_size": int(plan.chunk_size),
+        "slots": int(getattr(plan, "slots", 1)),
         "chunks": int(plan.n_chunks(n_runs)),
         "devices": int(plan.n_devices),
         "ridejax": __version__,

@@ -233,6 +233,7 @@ class LimitSurface:
             "useful_steps": g.useful_steps,
             "chunk_size": g.chunk_size,
             "chunks": g.chunks_total,
+            "groups_per_device": g.slots,
             "chunks_done": g.chunks_done,
             "complete": g.complete,
             "devices": g.n_devices,

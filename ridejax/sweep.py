@@ -154,6 +154,12 @@ def chunk_size_for(vehicle: Vehicle, n_steps: int, n_devices: int = 1,
     return max(n_devices, (k // n_devices) * n_devices)
 
 
+SLOTS = 8
+"""Groups a device may take one after the other in one call of the streaming kernel
+(:class:`Plan`, default chunking): enough that a short grid is one call whose groups the
+devices share out by length (the 10 x 30 surface's 15 groups of 20), few enough that a
+long sweep still reports progress call by call."""
+
 LENGTH_WASTE = 0.10
 """Executed steps may exceed the runs' own by this fraction when runs share a chunk."""
 
@@ -263,6 +269,7 @@ class Plan:
         self.executed_steps = 0
         self.useful_steps = 0
         self.runs_made = 0
+        explicit = chunk_size is not None
         if chunk_size is None:
             chunk_size = chunk_size_for(vehicle, self.n_steps, self.n_devices, memory_mb,
                                         streaming=metric_fn is ride_metrics,
@@ -282,6 +289,8 @@ class Plan:
         self.chunk_size = int(math.ceil(max(1, int(chunk_size)) / self.n_devices)
                               * self.n_devices)
         self.group_size = self.chunk_size // self.n_devices
+        self.slots = (1 if explicit or not self.runtime_steps else
+                      self._slots_for(max_batch, memory_mb, speeds_mph))
         # Placed once: the vehicle replicated on every device, the tables on the host
         # (each chunk gathers its rows there and sends them sharded in one transfer).
         mesh = batch_mesh(devices)
@@ -290,6 +299,33 @@ class Plan:
         self._vehicle = jax.tree.map(lambda x: jax.device_put(x, self._repl)
                                      if eqx.is_array(x) else x, physics_only(vehicle))
         self._host = jax.tree.map(np.asarray, self.stacked)
+
+    def _slots_for(self, max_batch, memory_mb: float, speeds_mph) -> int:
+        """Groups a device takes per call (:data:`SLOTS` at most): no more than
+        ``max_batch`` runs ask for, the call's road tables within ``memory_mb`` (with
+        their gathered copy), and the first call of the grid (its longest groups)
+        within :data:`MAX_CHUNK_STEPS` system-steps (every run at ``n_steps`` if no
+        grid is given)."""
+        c = self.chunk_size
+        g = SLOTS
+        if max_batch is not None:
+            g = min(g, math.ceil(int(max_batch) / c))
+        g = min(g, int(memory_mb * 1e6 // max(1, 2 * c * _road_bytes(self.stacked))))
+        if speeds_mph is not None:
+            v = np.asarray(speeds_mph, float) * MPH
+            steps = np.sort(run_steps(self.vehicle, np.repeat(self.lengths_ft, v.size),
+                                      np.tile(v, len(self.roads)), self.dt))[::-1]
+            heads = steps[::self.group_size]  # each group's longest, longest first
+            while g > 1 and self.group_size * heads[:g * self.n_devices].sum() > MAX_CHUNK_STEPS:
+                g -= 1
+        else:
+            g = min(g, int(MAX_CHUNK_STEPS // max(1, c * self.n_steps)))
+        return max(1, g)
+
+    @property
+    def runs_per_call(self) -> int:
+        """Runs one call of the kernel holds: ``slots`` groups a device."""
+        return self.chunk_size * self.slots
 
     @functools.cached_property
     def _static(self):
@@ -313,11 +349,11 @@ class Plan:
         def spec(shape, dtype, sharding):
             return jax.ShapeDtypeStruct(shape, np.dtype(dtype), sharding=sharding)
 
-        c = self.chunk_size
+        c = self.runs_per_call
         roads = jax.tree.map(lambda x: spec((c, *x.shape[1:]), x.dtype, self._shard),
                              self._host)
         speeds = spec((c,), np.float64, self._shard)
-        steps = spec((self.n_devices,), np.int32, self._shard)
+        steps = spec((self.n_devices * self.slots,), np.int32, self._shard)
         static = (spec((n_dof(self.vehicle),), np.float64, self._repl),
                   spec((), np.float64, self._repl))
         return streaming_kernel.precompile(self._vehicle, roads, speeds, steps, self.dt,
@@ -326,7 +362,7 @@ class Plan:
 
     def _chunk(self, sel, speeds_ftps, n):
         """One chunk's metrics: rows ``sel`` of the tables at ``speeds_ftps``; ``n``:
-        ``(n_devices,)`` steps, one per device's group."""
+        ``(n_devices * slots,)`` steps, one per group, device by device."""
         roads = put(jax.tree.map(lambda x: x[sel], self._host), self._shard)
         speeds = put(np.asarray(speeds_ftps, float), self._shard)
         if self.runtime_steps:
@@ -337,56 +373,83 @@ class Plan:
                        self.metric_fn, self._static)
 
     def n_chunks(self, n_runs: int) -> int:
-        return math.ceil(n_runs / self.chunk_size)
+        """Calls of the kernel for ``n_runs`` runs."""
+        if not self.runtime_steps:
+            return math.ceil(n_runs / self.chunk_size)
+        groups = math.ceil(n_runs / self.group_size)
+        return math.ceil(groups / (self.n_devices * self.slots))
 
     def schedule(self, terrain_index, speeds_ftps) -> tuple[np.ndarray, np.ndarray]:
-        """The order runs are made in and each chunk's step count.
+        """Where each run is made, and each group's step count.
+
+        With the default metrics the runs, longest first, are cut into groups of
+        :attr:`group_size`, each taking its longest run's steps; a call takes the next
+        ``n_devices * slots`` groups and deals them longest first to the device with
+        the fewest steps so far that has a slot free (so a device may take several
+        short groups while another takes one long one).  Otherwise every run takes
+        ``n_steps``, in the given order.
 
         Returns:
-            ``(order, group_steps)``: run indices, longest first with the default
-            metrics (as given otherwise), and ``(chunks, n_devices)`` the steps each
-            device's group of each chunk executes (0 for a group with no run: the
-            chunk's runs fill its groups in order, :attr:`group_size` each).
+            ``(layout, group_steps)``: ``(chunks, n_devices, slots, group_size)`` run
+            indices (-1: no run) and ``(chunks, n_devices, slots)`` steps (0 for a
+            group with no run).
         """
         ti = np.asarray(terrain_index, dtype=int).ravel()
         v = np.asarray(speeds_ftps, dtype=float).ravel()
-        k, d = self.n_chunks(ti.size), self.n_devices
+        n, d, slots, gs = ti.size, self.n_devices, self.slots, self.group_size
+        k = self.n_chunks(n)
         if not self.runtime_steps:
-            return np.arange(ti.size), np.full((k, d), self.n_steps)
+            pos = np.arange(k * self.chunk_size)
+            return (np.where(pos < n, pos, -1).reshape(k, d, 1, gs),
+                    np.full((k, d, 1), self.n_steps, dtype=np.int64))
         steps = run_steps(self.vehicle, self.lengths_ft[ti], v, self.dt)
         order = np.argsort(-steps, kind="stable")
-        first = np.arange(k * d) * self.group_size  # each group's longest run
-        s = np.concatenate([steps[order], [0]])
-        return order, s[np.minimum(first, ti.size)].reshape(k, d)
+        n_groups = math.ceil(n / gs)
+        groups = np.concatenate([order, np.full(n_groups * gs - n, -1)]).reshape(n_groups, gs)
+        heads = steps[order[::gs]]
+        layout = np.full((k, d, slots, gs), -1, dtype=np.int64)
+        group_steps = np.zeros((k, d, slots), dtype=np.int64)
+        per_call = d * slots
+        for c in range(k):
+            load = np.zeros(d)
+            used = np.zeros(d, dtype=int)
+            for j in range(c * per_call, min((c + 1) * per_call, n_groups)):
+                dev = int(np.argmin(np.where(used < slots, load, np.inf)))
+                layout[c, dev, used[dev]] = groups[j]
+                group_steps[c, dev, used[dev]] = heads[j]
+                load[dev] += heads[j]
+                used[dev] += 1
+        return layout, group_steps
 
-    def _chunk_runs(self, order, k: int, total: int) -> np.ndarray:
-        """The ``chunk_size`` run indices chunk ``k`` computes: its runs, each device's
-        group padded by repeating its last run (a group with no run repeats the chunk's
-        last: it takes 0 steps).  The static path pads the chunk as a whole."""
-        c, g = self.chunk_size, self.group_size
-        if not self.runtime_steps:
-            return order[np.minimum(np.arange(k * c, (k + 1) * c), total - 1)]
-        pos = k * c + np.arange(c)
-        start = k * c + (np.arange(c) // g) * g  # the first run of each slot's group
-        last = np.where(start < total, np.minimum(start + g, total),
-                        min(k * c + c, total)) - 1
-        return order[np.where(pos < total, pos, last)]
+    @staticmethod
+    def _chunk_runs(layout_k: np.ndarray) -> np.ndarray:
+        """The run indices one call computes (``layout_k``: one chunk of
+        :meth:`schedule`'s layout): its runs, a group's empty places repeating its last
+        run, a group with no run repeating the call's last run (it takes 0 steps)."""
+        flat = layout_k.reshape(-1, layout_k.shape[-1])
+        real = flat >= 0
+        last_any = layout_k[layout_k >= 0][-1]
+        n_real = real.sum(axis=1)
+        last = np.where(n_real > 0, flat[np.arange(flat.shape[0]), np.maximum(n_real - 1, 0)],
+                        last_any)
+        return np.where(real, flat, last[:, None]).ravel()
 
     def evaluate(self, terrain_index, speeds_ftps, *, out: dict | None = None,
                  on_chunk: Callable[[int, int], None] | None = None,
                  journal=None) -> dict:
         """Metrics of runs ``(terrain_index[e], speeds_ftps[e])``, chunk by chunk.
 
-        Every chunk has ``chunk_size`` runs (the last is padded by repeating its final
-        run), so every call reuses the compiled kernel.  ``out`` (``{metric: (E,)}``,
-        created if None) is filled as chunks finish, so a caller that catches Ctrl-C
-        keeps what was done; ``on_chunk(runs_done, runs_total)`` is called after each.
-        ``journal`` (a :class:`ridejax.journal.GridJournal`, begun) is asked for each
-        chunk of the schedule first: a chunk it holds is taken from it (its steps still
-        counted, so the accounting equals an uninterrupted run's), any other is run and
-        recorded in it.  Across processes, every process takes process 0's journaled
-        chunks (:meth:`~ridejax.journal.GridJournal.agree`), so all run the same
-        remaining chunks in lockstep.
+        Every chunk (a call of the kernel) has the same shape, :meth:`schedule`'s layout
+        with empty places filled by repeating runs, so every call reuses the compiled
+        kernel.  ``out`` (``{metric: (E,)}``, created if None) is filled as chunks finish,
+        so a caller that catches Ctrl-C keeps what was done; ``on_chunk(runs_done,
+        runs_total)`` is called after each.  ``journal`` (a
+        :class:`ridejax.journal.GridJournal`, begun) is asked for each chunk of the
+        schedule first: a chunk it holds is taken from it (its steps still counted, so
+        the accounting equals an uninterrupted run's), any other is run and recorded in
+        it.  Across processes, every process takes process 0's journaled chunks
+        (:meth:`~ridejax.journal.GridJournal.agree`), so all run the same remaining
+        chunks in lockstep.
 
         Returns:
             ``{metric: (E,) numpy array}`` (``out``).
@@ -395,24 +458,23 @@ class Plan:
         v = np.asarray(speeds_ftps, dtype=float).ravel()
         total = ti.size
         out = {} if out is None else out
-        c = self.chunk_size
-        order, group_steps = self.schedule(ti, v)
+        layout, group_steps = self.schedule(ti, v)
         if self.runtime_steps:
             self.useful_steps += int(run_steps(self.vehicle, self.lengths_ft[ti], v,
                                                self.dt).sum())
         if journal is not None:  # across processes: process 0's finished chunks, in all
-            journal.agree([order[k * c:min((k + 1) * c, total)]
-                           for k in range(self.n_chunks(total))])
-        for k in range(self.n_chunks(total)):
-            # Padded to chunk_size (one shape for all): see _chunk_runs.
-            idx = self._chunk_runs(order, k, total)
-            n_keep = min(c, total - k * c)
-            dest = order[k * c:k * c + n_keep]
+            journal.agree([lay[lay >= 0] for lay in layout])
+        made = 0
+        for k in range(layout.shape[0]):
+            flat = layout[k].ravel()
+            keep = flat >= 0
+            dest = flat[keep]
             done = None if journal is None else journal.get(k, dest)
             if done is None:
+                idx = self._chunk_runs(layout[k])
                 # Read back whole: gathered from every process when sharded across them.
-                res = to_host(self._chunk(ti[idx], v[idx], group_steps[k]))
-                done = {name: val[:n_keep] for name, val in res.items()}
+                res = to_host(self._chunk(ti[idx], v[idx], group_steps[k].ravel()))
+                done = {name: val[keep] for name, val in res.items()}
                 if journal is not None:
                     journal.put(k, dest, done)
             for name, val in done.items():
@@ -420,9 +482,10 @@ class Plan:
                     out[name] = np.full(total, np.nan)
                 out[name][dest] = val
             self.executed_steps += self.group_size * int(group_steps[k].sum())
-            self.runs_made += n_keep
+            self.runs_made += dest.size
+            made += dest.size
             if on_chunk is not None:
-                on_chunk(k * c + n_keep, total)
+                on_chunk(made, total)
         return out
 
 
@@ -443,6 +506,8 @@ class SweepResult:
         first_chunk_s: wall time of the first chunk (tracing and compiling included), s.
         executed_steps, useful_steps: system-steps the kernel executed for the grid, and
             those its runs needed (their ratio is the padding overhead).
+        slots: groups of ``chunk_size / n_devices`` runs a device takes per chunk, one
+            after the other (:meth:`Plan.schedule`).
     """
 
     speeds_mph: np.ndarray
@@ -460,6 +525,7 @@ class SweepResult:
     first_chunk_s: float = 0.0
     executed_steps: int = 0
     useful_steps: int = 0
+    slots: int = 1
 
     @property
     def complete(self) -> bool:
@@ -495,7 +561,7 @@ def estimate(plan: Plan, terrain_index, speeds_ftps) -> dict:
     """What a sweep will do before it does it: runs, steps, chunks and a time estimate.
 
     Returns:
-        ``{"runs", "useful_steps", "executed_steps", "chunks", "chunk_size", "devices",
+        ``{"runs", "useful_steps", "executed_steps", "chunks", "chunk_size", "slots", "devices",
         "estimated_s"}``; ``estimated_s`` (s) is the simulation alone at
         :data:`NOMINAL_RATE`, not the compile (seconds once cached).
     """
@@ -505,12 +571,18 @@ def estimate(plan: Plan, terrain_index, speeds_ftps) -> dict:
     executed = int(plan.group_size * np.sum(group_steps))
     useful = (int(run_steps(plan.vehicle, plan.lengths_ft[ti], v, plan.dt).sum())
               if plan.runtime_steps else executed)
-    # The devices run side by side: a chunk takes as long as its longest group.
+    # The devices run side by side, each its groups one after the other: a chunk takes
+    # as long as its busiest device.
     rate = NOMINAL_RATE / n_dof(plan.vehicle)
-    wall_steps = plan.group_size * float(np.max(group_steps, axis=1).sum())
+    wall_steps = plan.group_size * float(np.max(group_steps.sum(axis=2), axis=1).sum())
     return {"runs": int(ti.size), "useful_steps": useful, "executed_steps": executed,
             "chunks": int(group_steps.shape[0]), "chunk_size": plan.chunk_size,
-            "devices": plan.n_devices, "estimated_s": wall_steps / rate}
+            "slots": int(plan.slots), "devices": plan.n_devices,
+            "estimated_s": wall_steps / rate}
+
+
+def _slots_text(slots: int) -> str:
+    return "" if slots == 1 else f", up to {slots} groups of them a device a chunk"
 
 
 def describe_estimate(e: dict, desc: str) -> str:
@@ -518,7 +590,8 @@ def describe_estimate(e: dict, desc: str) -> str:
     return (f"{desc}: {e['runs']} runs, {e['useful_steps'] / 1e6:.3g} M steps "
             f"({e['executed_steps'] / max(1, e['useful_steps']):.3f} x executed, "
             f"{e['chunks']} chunk(s) of {e['chunk_size']} on {e['devices']} device(s), "
-            f"{e['chunk_size'] // e['devices']} runs a device); "
+            f"{e['chunk_size'] // e['devices']} runs a device"
+            f"{_slots_text(e.get('slots', 1))}); "
             f"about {e['estimated_s']:.2g} s of simulation, plus compiling (up to about a "
             "minute the first time, seconds once the compiled kernel is cached)")
 
@@ -593,6 +666,7 @@ def grid_on_plan(plan: Plan, names: Sequence[str], labels: Sequence[str], speeds
         rms_in=np.array([rms_roughness_in(r.ground) for r in plan.roads]),
         values=values, n_steps=plan.n_steps, dt=plan.dt, chunk_size=plan.chunk_size,
         chunks_done=0, chunks_total=plan.n_chunks(total), n_devices=plan.n_devices,
+        slots=plan.slots,
     )
     ti = np.repeat(np.arange(n_t), n_s)
     vi = np.tile(np.arange(n_s), n_t)

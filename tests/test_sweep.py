@@ -210,13 +210,22 @@ speeds = np.array([4.1234567, 7.31234567, 11.7654321, 16.0987654, 23.4567891])
 ti = np.repeat([0, 1], speeds.size)
 v = np.tile(speeds, 2) * MPH
 plan = sw.Plan(veh, ters, min_speed_mph=speeds.min(), chunk_size=4)
-order, group_steps = plan.schedule(ti, v)
+assert plan.slots == 1  # a chunk size given: one group a device a call
+layout, group_steps = plan.schedule(ti, v)
 out = plan.evaluate(ti, v)
+# The default chunking: several groups a device a call, dealt out by length.
+auto = sw.Plan(veh, ters, min_speed_mph=speeds.min(), max_batch=ti.size, speeds_mph=speeds)
+auto_layout, auto_steps = auto.schedule(ti, v)
+auto_out = auto.evaluate(ti, v)
 alone = [ridejax.simulate_metrics(veh, make_road(veh, ters[i]), s) for i, s in zip(ti, v)]
 steps = [steps_for(veh, make_road(veh, ters[i]), s) for i, s in zip(ti, v)]
-print(json.dumps({"group_size": plan.group_size, "group_steps": group_steps.tolist(),
+print(json.dumps({"group_size": plan.group_size, "group_steps": group_steps[..., 0].tolist(),
                   "executed": plan.executed_steps, "steps": [int(n) for n in steps],
                   "batch": {k: np.asarray(x).tolist() for k, x in out.items()},
+                  "auto": {"slots": auto.slots, "group_size": auto.group_size,
+                           "layout": auto_layout.tolist(), "steps": auto_steps.tolist(),
+                           "executed": auto.executed_steps,
+                           "batch": {k: np.asarray(x).tolist() for k, x in auto_out.items()}},
                   "alone": {k: [float(a[k]) for a in alone] for k in out}}))
 """
 
@@ -243,6 +252,26 @@ def test_each_device_of_a_chunk_takes_its_own_groups_steps():
     # One step count a chunk (the longest run's on every device) would execute more.
     assert r["executed"] < 2 * g * sum(groups[0::2])
     for k, batch in r["batch"].items():
+        np.testing.assert_allclose(batch, r["alone"][k], rtol=RTOL, atol=0, err_msg=k)
+    # Default chunking: one call whose groups (longest first) go each to the device with
+    # the fewer steps so far; every run is placed once; a device runs its groups one
+    # after the other, each for its own longest run's steps.
+    a = r["auto"]
+    assert a["slots"] > 1
+    assert len(a["steps"]) == 1  # one call: 10 runs fit its slots
+    layout, st = np.array(a["layout"]), np.array(a["steps"])
+    placed = layout[layout >= 0]
+    assert sorted(placed.tolist()) == list(range(10))
+    for idx, n in zip(layout.reshape(-1, a["group_size"]), st.ravel(), strict=True):
+        real = idx[idx >= 0]
+        assert n == (max(r["steps"][i] for i in real) if real.size else 0)
+    heads = sorted(st.ravel().tolist(), reverse=True)
+    loads = [0, 0]
+    for h in heads:  # the longest-processing-time rule, worked out here
+        loads[loads.index(min(loads))] += h
+    assert sorted(st[0].sum(axis=1).tolist()) == sorted(loads)
+    assert a["executed"] == a["group_size"] * int(st.sum())
+    for k, batch in a["batch"].items():
         np.testing.assert_allclose(batch, r["alone"][k], rtol=RTOL, atol=0, err_msg=k)
 
 

@@ -347,11 +347,14 @@ def _batch_note(surface) -> str:
     ratio = g.executed_steps / g.useful_steps if g.useful_steps else float("nan")
     refine = (f", refinement {surface.refine_s:.1f} s ({c.refine_runs} runs)"
               if c.refined else "")
-    return (f"({runs} runs in one compiled kernel: {g.chunks_total} chunk(s) of "
-            f"{g.chunk_size}, {g.n_devices} device(s) ({g.chunk_size // g.n_devices} runs "
-            f"a device, each device its own step count), {g.useful_steps:,} steps of "
-            f"{g.dt * 1e3:g} ms needed, {ratio:.3f} x executed; grid {g.wall_s:.1f} s"
-            f"{refine})")
+    per = g.chunk_size // g.n_devices
+    where = (f"{g.chunks_total} chunk(s) of {g.chunk_size}, {g.n_devices} device(s) "
+             f"({per} runs a device" if g.slots == 1 else
+             f"{g.chunks_total} chunk(s) of up to {g.chunk_size * g.slots} runs, "
+             f"{g.n_devices} device(s) (each up to {g.slots} groups of {per} runs in turn")
+    return (f"({runs} runs in one compiled kernel: {where}, each group its own step "
+            f"count), {g.useful_steps:,} steps of {g.dt * 1e3:g} ms needed, {ratio:.3f} x "
+            f"executed; grid {g.wall_s:.1f} s{refine})")
 
 
 def _compile_ahead(args, vehicle, specs):
