@@ -37,6 +37,7 @@ from pathlib import Path
 
 import equinox as eqx
 import jax
+import numpy as np
 
 __all__ = ["enabled", "kept", "set_folder", "top_level"]
 
@@ -419,16 +420,20 @@ def top_level() -> bool:
     return trace_state_clean()
 
 
-def kept(fun=None, *, once: bool = False):
+def kept(fun=None, *, once: bool = False, results: bool = False):
     """``equinox.filter_jit(fun)``, with its traced form kept on disk (see the module).
 
     ``once=True`` marks a program that runs once per vehicle or call (the static solve,
     the validation's linearisation): it is compiled for compile speed
-    (:func:`ridejax.xla_options.quick_compile_options`).  Use as ``@kept`` or
-    ``@kept(once=True)``.
+    (:func:`ridejax.xla_options.quick_compile_options`).  ``results=True`` also keeps
+    what a top-level call returns, keyed by its executable's key and the bytes of every
+    argument array (:func:`_result_path`): a later call with the same arguments reads
+    it instead of loading and running the program (for a pure function of its
+    arguments whose result is small: the static solve of a vehicle).  Use as ``@kept``
+    or ``@kept(once=True)``.
     """
     if fun is None:
-        return functools.partial(kept, once=once)
+        return functools.partial(kept, once=once, results=results)
 
     @functools.cache
     def quick() -> dict | None:
@@ -474,7 +479,17 @@ def kept(fun=None, *, once: bool = False):
         run, leaves = loaded(args, eqx.is_array)
         if run is None:
             return jitted(top_level())(*args)
-        return run[top_level()](*leaves)
+        top = top_level()
+        path = _result_path(run[True], once, leaves) if results and top else None
+        if path is not None:
+            got = _read_result(path, run[True].exp.out_tree,
+                               _execution_devices(_given(leaves))[0])
+            if got is not None:
+                return got
+        out = run[top](*leaves)
+        if path is not None:
+            _write_result(path, out)
+        return out
 
     def precompile(*args, lowered=None) -> bool:
         """Compile the top-level program for ``args`` now, without running it.
@@ -488,6 +503,11 @@ def kept(fun=None, *, once: bool = False):
         (no argument) once the Python part (export, lowering) is done, before XLA's.
         """
         if _FOLDER[0] is None:
+            return False
+        if results and _result_on_disk(args):
+            # A call will read the result: nothing to compile or load.
+            if lowered is not None:
+                lowered()
             return False
         if lowered is not None and _kept_on_disk(args):
             # Only a load is left (the export is read first): the waiting thread goes on.
@@ -509,8 +529,66 @@ def kept(fun=None, *, once: bool = False):
         except Exception:  # e.g. a tree that cannot be keyed: the plain path decides
             return False
 
+    def _result_on_disk(args) -> bool:
+        try:
+            run, leaves = loaded(args, _array_or_spec)
+            if run is None or not all(eqx.is_array(x) for x in leaves):
+                return False
+            path = _result_path(run[True], once, leaves)
+            return path is not None and path.exists()
+        except Exception:  # noqa: BLE001 - the call decides
+            return False
+
     call.precompile = precompile
     return call
+
+
+def _result_path(top: _TopLevel, quick: bool, leaves) -> Path | None:
+    """Where a top-level call's result is kept: the executable's key (program,
+    runtime, host processor, flags, placement) and a digest of the argument arrays;
+    None for a program over several devices (only one device's results are kept)."""
+    try:
+        given = _given(leaves)
+        devices = _execution_devices(given)
+        if len(devices) != 1:
+            return None
+        exe = _executable_path(top.base, quick, tuple(_placement(x) for x in given), devices)
+        h = hashlib.sha256(exe.name.encode())
+        for x in leaves:
+            a = np.asarray(x)
+            h.update(f"{a.dtype}{a.shape}".encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+    except Exception:  # noqa: BLE001 - an argument that cannot be read: not kept
+        return None
+    return exe.with_name(f"{exe.stem}-{h.hexdigest()[:40]}.result.npz")
+
+
+def _read_result(path: Path, out_tree, device):
+    """The result kept at ``path`` (jax arrays in ``out_tree``, committed to ``device``
+    as the program's own outputs are: a later program then sees the arrays it would
+    have seen), or None: absent, damaged or of another shape of tree, in which case the
+    program runs."""
+    import io
+
+    try:
+        with np.load(io.BytesIO(path.read_bytes()), allow_pickle=False) as z:
+            arrays = [z[f"r{i}"] for i in range(len(z.files))]
+    except Exception:  # noqa: BLE001 - absent or damaged
+        return None
+    if len(arrays) != out_tree.num_leaves:
+        return None
+    return jax.tree.unflatten(out_tree, [jax.device_put(a, device) for a in arrays])
+
+
+def _write_result(path: Path, out) -> None:
+    import io
+
+    try:
+        buf = io.BytesIO()
+        np.savez(buf, **{f"r{i}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(out))})
+    except Exception:  # noqa: BLE001 - not an array result: not kept
+        return
+    _write_atomic(path, buf.getvalue())
 
 
 def _flat(args, is_leaf):

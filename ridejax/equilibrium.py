@@ -319,7 +319,7 @@ def static_equilibrium(
     return q0, res
 
 
-@kept(once=True)
+@kept(once=True, results=True)
 def _solved(vehicle: Vehicle, arrays: WheelArrays, widths):
     return static_equilibrium(vehicle, JaxOps(Smoothing(*(widths[i] for i in range(3)))),
                               arrays)

@@ -104,7 +104,7 @@ def _stiffest(vehicle: Vehicle) -> Vehicle:
     return dataclasses.replace(vehicle, wheels=wheels)
 
 
-@kept(once=True)
+@kept(once=True, results=True)
 def _linearise(vehicle: Vehicle, arrays: WheelArrays, stiff: WheelArrays, q0):
     """Deflections at the static state ``q0`` and the Jacobians of the vector field.
 

@@ -283,8 +283,8 @@ def test_programs_exported_again_are_kept_again(two_processes, tmp_path):
     copy = tmp_path / "cache"
     shutil.copytree(cache, copy)
     kept = sorted(p.name for p in (copy / "exported").glob("*.xlaexe"))
-    for p in (copy / "exported").iterdir():
-        if p.suffix in (".xlaexe", ".jaxexport"):
+    for p in (copy / "exported").iterdir():  # a new ridejax: none of its keys match
+        if p.suffix in (".xlaexe", ".jaxexport", ".npz"):
             p.unlink()
     again = _cli(["ride", "--json", "--timings"], copy)
     assert again.returncode == 0, again.stderr
@@ -306,6 +306,8 @@ def test_a_kept_executable_that_does_not_run_is_dropped_and_compiled(tmp_path, m
         want = ridejax.simulate_metrics(VEH, make_road(VEH, BUMPS), 10.0 * MPH)
         files = list(tmp_path.glob("*.xlaexe"))
         assert files
+        for f in tmp_path.glob("*.result.npz"):  # so that every program runs
+            f.unlink()
         _aot.set_folder(tmp_path)  # a new process: nothing loaded yet
         monkeypatch.setattr(_aot._TopLevel, "_load", lambda self, path, devices: Broken())
         got = ridejax.simulate_metrics(VEH, make_road(VEH, BUMPS), 10.0 * MPH)
@@ -547,3 +549,44 @@ def test_a_ride_compiled_ahead_is_the_one_the_run_runs(tmp_path):
     want = float(ridejax.simulate_metrics(veh, make_road(veh, BUMPS), 10.0 * MPH)
                  ["absorbed_power_w"])
     assert abs(res.absorbed_power_w - want) <= 1e-12 * abs(want)
+
+
+def test_a_kept_static_solve_is_read_not_run_and_a_damaged_one_is_run(tmp_path, monkeypatch):
+    """``solve_static`` keeps its result beside the executable (``*.result.npz``, keyed
+    by the executable's key and the argument bytes): a new process reads it without
+    loading or running the program, gets the same numbers to the bit, and a damaged
+    file is run again.  Another vehicle (one spring rate changed) is another key."""
+    import dataclasses
+
+    from ridejax import _aot
+    from ridejax.equilibrium import solve_static
+
+    _aot.set_folder(tmp_path)
+    try:
+        want = [np.asarray(x) for x in solve_static(VEH)]
+        kept = list(tmp_path.glob("_solved-*.result.npz"))
+        assert len(kept) == 1
+        _aot.set_folder(tmp_path)  # a new process: nothing loaded yet
+
+        def no_run(self, *leaves):
+            raise AssertionError("the program ran")
+
+        with monkeypatch.context() as m:
+            m.setattr(_aot._TopLevel, "__call__", no_run)
+            got = [np.asarray(x) for x in solve_static(VEH)]
+        for a, b in zip(want, got, strict=True):
+            assert a.dtype == b.dtype and np.array_equal(a, b)
+        kept[0].write_bytes(b"not a result" + kept[0].read_bytes()[:40])
+        _aot.set_folder(tmp_path)
+        again = [np.asarray(x) for x in solve_static(VEH)]
+        for a, b in zip(want, again, strict=True):
+            assert np.array_equal(a, b)
+        w0 = VEH.wheels[0]
+        other = dataclasses.replace(VEH, wheels=(dataclasses.replace(
+            w0, spring=dataclasses.replace(w0.spring, y=np.asarray(w0.spring.y) * 1.01)),
+            *VEH.wheels[1:]))
+        q_other = np.asarray(solve_static(other)[0])
+        assert not np.array_equal(q_other, want[0])
+        assert len(list(tmp_path.glob("_solved-*.result.npz"))) == 2
+    finally:
+        _aot.set_folder(None)
