@@ -1,5 +1,5 @@
 """The ride limits (6 W, 2.5 g), where a metric crosses one on a speed grid, and the
-batched refinement of every bracket (:mod:`ridejax.speed_limit` describes the
+batched Illinois refinement of every bracket (:mod:`ridejax.speed_limit` describes the
 two stages and the statuses)."""
 
 from __future__ import annotations
@@ -174,19 +174,7 @@ def crossings_on_grid(speeds_mph, values, limit: float, metric: str = "",
 def refine_crossings(plan: Plan, rows: Sequence[int], lo_mph, hi_mph, f_lo, f_hi, *,
                      metric: str, limit: float, xtol_mph: float = 1e-3,
                      max_iter: int = 60, failed: list | None = None) -> tuple[np.ndarray, int]:
-    """Limiting speeds inside brackets, all rows batched: a bracketing search that fills
-    the kernel's lanes.
-
-    A call of the plan's kernel costs the same whether 1 or all ``plan.chunk_size`` of its
-    runs are wanted (the lanes step together), so each iteration spends the chunk(s) the
-    active brackets need anyway: ``p = (chunks x chunk_size) // brackets`` trial speeds a
-    bracket.  With ``p >= 2`` the trials are the secant's crossing and a geometric ladder
-    either side of it (from ``0.9 xtol_mph`` out to the bracket's ends,
-    :func:`_ladder`), and the new bracket is the first upward crossing among them; a root
-    within ``0.9 xtol_mph`` of the secant's estimate is bracketed to ``xtol_mph`` in that
-    one call, and one further off still lands in a bracket a small fraction of the old
-    (a smooth metric: two calls from a grid bracket of 1 mph).  With ``p = 1`` (more
-    brackets than lanes) an iteration is one Illinois step per bracket.
+    """Limiting speeds inside brackets by the Illinois method, all rows batched.
 
     Args:
         plan: the :class:`~ridejax.sweep.Plan` whose roads the rows index (its
@@ -199,9 +187,8 @@ def refine_crossings(plan: Plan, rows: Sequence[int], lo_mph, hi_mph, f_lo, f_hi
         xtol_mph: stop when every bracket is narrower than this, mph.
         max_iter: at most this many batched evaluations.
         failed: if given, ``(position in rows, speed mph)`` is appended for each bracket
-            whose trial run diverged (``run_ok`` false, or a non-finite metric) below its
-            first trial at the limit (as on the grid, a bad run above the crossing is
-            not used): that bracket stops there and its speed is NaN.
+            whose trial run diverged (``run_ok`` false, or a non-finite metric): that
+            bracket stops there and its speed is NaN.
 
     Returns:
         ``(speeds_mph, iterations)``: the crossing of the final secant in each bracket
@@ -215,81 +202,34 @@ def refine_crossings(plan: Plan, rows: Sequence[int], lo_mph, hi_mph, f_lo, f_hi
         return np.zeros(0), 0
     if np.any(fa >= 0) or np.any(fb < 0):
         raise ValueError("each bracket must have f(lo) < limit <= f(hi)")
-    lanes = int(getattr(plan, "chunk_size", 1) or 1)
     side = np.zeros(rows.size, dtype=int)  # which end was kept last time (Illinois)
     dead = np.zeros(rows.size, dtype=bool)  # a trial run diverged: stop that bracket
     it = 0
-    while it < max_iter:
-        active = np.flatnonzero((b - a > xtol_mph) & ~dead)
-        if active.size == 0:
-            break
+    while np.any((b - a > xtol_mph) & ~dead) and it < max_iter:
         x = (a * fb - b * fa) / (fb - fa)
         # Keep trial points strictly inside (regula falsi can land on an end in rounding).
         x = np.clip(x, a + 0.01 * (b - a), b - 0.01 * (b - a))
-        per = (-(-active.size // lanes) * lanes) // active.size
-        trials = [_ladder(a[j], b[j], x[j], per, 0.9 * xtol_mph) if per >= 2
-                  else np.array([x[j]]) for j in active]
-        res = plan.evaluate(np.repeat(rows[active], [t.size for t in trials]),
-                            np.concatenate(trials) * MPH)
-        fx = np.asarray(res[metric], float) - limit
-        good = np.isfinite(fx)
-        if "run_ok" in res:
-            good &= np.asarray(res["run_ok"]) >= 0.5
+        done = (b - a <= xtol_mph) | dead
+        res = plan.evaluate(rows, x * MPH)
+        fx = res[metric] - limit
         it += 1
-        start = 0
-        for j, t in zip(active, trials, strict=True):
-            f, ok = fx[start:start + t.size], good[start:start + t.size]
-            start += t.size
-            at = np.flatnonzero(ok & (f >= 0))
-            first = at[0] if at.size else t.size  # the first trial at the limit
-            sick = np.flatnonzero(~ok[:first])
-            if sick.size:
-                if failed is not None:
-                    failed.append((int(j), float(t[sick[0]])))
-                dead[j] = True
-                continue
-            if t.size == 1:  # Illinois: when the same end survives twice, halve its f
-                if first == 0:  # crossing in [a, x]
-                    if side[j] == 1:
-                        fa[j] *= 0.5
-                    b[j], fb[j], side[j] = t[0], f[0], 1
-                else:  # crossing in [x, b]
-                    if side[j] == -1:
-                        fb[j] *= 0.5
-                    a[j], fa[j], side[j] = t[0], f[0], -1
-                continue
-            if first > 0:
-                a[j], fa[j] = t[first - 1], f[first - 1]
-            if first < t.size:
-                b[j], fb[j] = t[first], f[first]
-            side[j] = 0
+        sick = ~np.isfinite(fx) & ~done
+        if "run_ok" in res:
+            sick |= (np.asarray(res["run_ok"]) < 0.5) & ~done
+        for j in np.flatnonzero(sick):
+            if failed is not None:
+                failed.append((int(j), float(x[j])))
+        dead |= sick
+        done |= sick
+        up = (fx >= 0) & ~done  # crossing in [a, x]
+        dn = (fx < 0) & ~done  # crossing in [x, b]
+        # Illinois: when the same end survives twice, halve its function value.
+        fa = np.where(up & (side == 1), 0.5 * fa, fa)
+        fb = np.where(dn & (side == -1), 0.5 * fb, fb)
+        b, fb = np.where(up, x, b), np.where(up, fx, fb)
+        a, fa = np.where(dn, x, a), np.where(dn, fx, fa)
+        side = np.where(up, 1, np.where(dn, -1, side))
     return np.where(dead, np.nan, (a * fb - b * fa) / (fb - fa)), it
-
-
-def _ladder(a: float, b: float, x: float, n: int, step: float) -> np.ndarray:
-    """``n`` increasing trial speeds strictly inside ``(a, b)``: ``x`` and, either side,
-    offsets growing geometrically from ``step`` towards the bracket's end (the side with
-    more room takes the odd point); a side narrower than ``step`` gets none."""
-    room = (x - a, b - x)
-    k = n - 1
-    if room[0] <= step and room[1] <= step:
-        counts = (0, 0)
-    elif room[0] <= step:
-        counts = (0, k)
-    elif room[1] <= step:
-        counts = (k, 0)
-    else:
-        lo = k // 2 + (k % 2 if room[0] > room[1] else 0)
-        counts = (lo, k - lo)
-    pts = [x]
-    for sign, d, m in ((-1.0, room[0], counts[0]), (1.0, room[1], counts[1])):
-        if m == 0:
-            continue
-        off = step * (d / step) ** (np.arange(m) / m) if d > step else \
-            d * np.arange(1, m + 1) / (m + 1)
-        pts.extend(x + sign * off)
-    t = np.unique(np.asarray(pts, float))
-    return t[(t > a) & (t < b)]
 
 
 # -- what a limit search starts with ------------------------------------------------------

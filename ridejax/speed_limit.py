@@ -16,10 +16,8 @@ reaches the limit.  It is found in two stages:
    (:func:`ridejax.validate.run_status`) is not used: a row keeps its speed when every
    run below its crossing is good, and is ``"not determined"`` when a diverged run
    lies below it (the limit might have been reached there); the bad runs are named.
-2. **Refine.**  A bracketing search inside each bracket, all brackets in one batch per
-   iteration (:func:`refine_crossings`: trial speeds that fill the kernel's chunk, the
-   secant's estimate and a ladder around it, the first upward crossing kept; one Illinois
-   step a bracket when brackets outnumber lanes), re-simulating at the trial speeds through the grid's own
+2. **Refine.**  The Illinois variant of regula falsi inside each bracket, all brackets
+   in one batch per iteration, re-simulating at the trial speeds through the grid's own
    compiled kernel (its step count is a runtime value, so an iteration costs the
    brackets' own runs, not the grid's longest, and compiles nothing).  The
    bracket always holds a sign change, so it converges even where the metric is not

@@ -20,7 +20,7 @@ starting design's ``u_j`` (the tune may not make any obstacle slower), or is giv
 
 One evaluation per iterate, batched.  Both surfaces are solved on the smoothed model
 (:func:`ridejax.speed_limit.speed_limit_surface`, :func:`~ridejax.speed_limit.obstacle_surface`:
-one compiled kernel per surface, refined to ``xtol_mph`` by :func:`ridejax.crossings.refine_crossings`), then
+one compiled kernel per surface, refined by the Illinois method to ``xtol_mph``), then
 every crossing, courses and obstacles alike, goes through one vmapped reverse pass and
 one vmapped secant (:mod:`ridejax.surface_gradient`: the implicit-function rule
 ``dv*/dp = -(dF/dp)/(dF/dv)``, ``F`` the continuous absorbed power for a course and the
