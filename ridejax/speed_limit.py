@@ -46,6 +46,7 @@ obstacle height); this module also holds the others' public names.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -288,16 +289,57 @@ def _surface(plan: Plan, names, labels, speeds_mph, *, metric: str, limit: float
                         heights_in=heights_in, refine_s=time.perf_counter() - t0)
 
 
+_LAST_PLAN: list = []  # [(key, vehicle, plan)]: the last plan made, for the next ask
+_LAST_PLAN_LOCK = threading.Lock()
+
+
 def surface_plan(vehicle: Vehicle, terrains: Sequence[Terrain], speeds_mph, *, dt: float,
                  smoothing: Smoothing = EXACT, chunk_size=None,
                  memory_mb: float = DEFAULT_MEMORY_MB, devices=None) -> Plan:
     """The :class:`~ridejax.sweep.Plan` of a terrain x speed surface (one kernel for the
-    grid and its refinement).  Unchecked: :func:`speed_limit_surface` checks first."""
+    grid and its refinement).  Unchecked: :func:`speed_limit_surface` checks first.
+
+    The last plan made is handed out again for the same vehicle object and equal
+    terrains (their profiles' bytes), speeds and settings: ``ridejax surface`` makes the
+    plan on its compile-ahead thread (:mod:`ridejax._ahead`), and the grid then takes
+    that one instead of bridging and stacking the courses again.  A plan's counters
+    (``executed_steps``, ``runs_made``) are read as differences, so a reused plan
+    reports each job's own."""
     speeds_mph = np.asarray(speeds_mph, float)
-    return Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
+    key = _plan_key(terrains, speeds_mph, dt, smoothing, chunk_size, memory_mb, devices)
+    with _LAST_PLAN_LOCK:
+        if key is not None and _LAST_PLAN and _LAST_PLAN[0][0] == key \
+                and _LAST_PLAN[0][1] is vehicle:
+            return _LAST_PLAN[0][2]
+    plan = Plan(vehicle, terrains, min_speed_mph=float(speeds_mph.min()), dt=dt,
                 smoothing=smoothing, chunk_size=chunk_size, memory_mb=memory_mb,
                 max_batch=len(terrains) * speeds_mph.size, devices=devices,
                 speeds_mph=speeds_mph)
+    if key is not None:
+        with _LAST_PLAN_LOCK:
+            _LAST_PLAN[:] = [(key, vehicle, plan)]
+    return plan
+
+
+def _plan_key(terrains, speeds_mph, dt, smoothing, chunk_size, memory_mb, devices):
+    """What a plan is made of, as a hashable key (None: a terrain that is not a plain
+    :class:`~ridejax.terrain.Terrain` of concrete numbers, never reused)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for t in terrains:
+        if not isinstance(t, Terrain):
+            return None
+        try:
+            e, dx = np.asarray(t.elevation, float), np.asarray(t.spacing, float)
+        except Exception:  # noqa: BLE001 - traced
+            return None
+        h.update(f"{t.name}|{t.label}|{e.shape}|".encode())
+        h.update(e.tobytes())
+        h.update(dx.tobytes())
+    devs = None if devices is None else tuple(d.id for d in devices)
+    return (h.hexdigest(), speeds_mph.tobytes(), float(dt), repr(smoothing), chunk_size,
+            float(memory_mb), devs)
 
 
 def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metric: str,

@@ -333,3 +333,22 @@ def test_surface_cli_ctrl_c_prints_what_was_finished(tmp_path, capsys, monkeypat
     assert not (tmp_path / "x.json").exists() and (tmp_path / "x.json.partial").exists()
     assert "--resume continues from there" in captured.err, captured.err
     assert captured.out.count("1.25") == 2  # the finished runs are printed
+
+
+def test_the_plan_made_ahead_is_the_one_the_grid_takes():
+    """``surface_plan`` hands out its last plan again for the same vehicle and equal
+    terrains (read twice: other objects, the same bytes), speeds and settings, as the
+    surface command's compile-ahead thread and its grid ask; anything else differing
+    makes a new plan."""
+    from ridejax.speed_limit import surface_plan
+
+    veh = load_vehicle("m151a1")
+    a = [load_terrain("RAND100"), load_terrain("RAND200")]
+    b = [load_terrain("RAND100"), load_terrain("RAND200")]
+    p = surface_plan(veh, a, [5.0, 10.0], dt=1e-3)
+    assert surface_plan(veh, b, [5.0, 10.0], dt=1e-3) is p
+    assert surface_plan(veh, b, [5.0, 11.0], dt=1e-3) is not p
+    c = [load_terrain("RAND100"), load_terrain("RAND250")]
+    q = surface_plan(veh, b, [5.0, 10.0], dt=1e-3)
+    assert surface_plan(veh, c, [5.0, 10.0], dt=1e-3) is not q
+    assert surface_plan(load_vehicle("m151a1"), c, [5.0, 10.0], dt=1e-3) is not q
