@@ -25,7 +25,10 @@ output.  This module times whole processes, each a fresh ``python -m ridejax.cli
   process with the cache off, XLA's compile seconds as JAX reports them
   (:func:`ridejax.xla_options.compile_stats`).
 
-Each warm figure is the best of ``repeats`` processes; cold ones are single.
+Each warm figure is the best of ``repeats`` processes; so are the surface's empty-cache
+figure (each process with a fresh folder) and the issue-time path's, run alternately
+(single processes put that ratio at 0.32 and at 0.38 thirteen minutes apart on
+2026-12-18); the other cold ones are single.
 """
 
 from __future__ import annotations
@@ -199,9 +202,17 @@ def process_figures(*, repeats: int = 2, full: bool = True, progress=None) -> di
                 # Its own code and settings only (it had no cache and no RIDEJAX_ options).
                 bare = {k: v for k, v in base.items()
                         if not k.startswith(("JAX_", "XLA_", "PYTHONPATH"))}
-                out["surface_issue_time_s"] = _timed(
-                    cli + ["surface", "m151a1", "--terrain", "terrains/random", "--speeds",
-                           "2:1:31"], {**bare, "RIDEJAX_CACHE": "0"}, cwd=old)[0]
+                then = cli + ["surface", "m151a1", "--terrain", "terrains/random",
+                              "--speeds", "2:1:31"]
+                # Alternated, the best of each (as the warm figures): one empty-cache
+                # process each side is at the mercy of the box's speed that minute.
+                olds = []
+                for k in range(max(1, repeats)):
+                    olds.append(_timed(then, {**bare, "RIDEJAX_CACHE": "0"}, cwd=old)[0])
+                    if k + 1 < max(1, repeats):
+                        out["surface_cold_s"] = min(out["surface_cold_s"], _timed(
+                            cli + grid + ["--speeds", "2:1:31"], env(f"surface-cold{k}"))[0])
+                out["surface_issue_time_s"] = min(olds)
             speeds100 = ",".join(f"{v:.4f}" for v in
                                  [2 + 29 * k / 99 for k in range(100)])
             _timed(cli + grid + ["--speeds", speeds100], env("surface"))  # its own compile

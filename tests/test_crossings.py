@@ -5,7 +5,6 @@ here, and the stand-in counts the kernel calls a refinement costs."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from ridejax.crossings import refine_crossings
 from ridejax.units import MPH
