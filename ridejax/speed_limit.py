@@ -46,6 +46,7 @@ obstacle height); this module also holds the others' public names.
 from __future__ import annotations
 
 import math
+import os
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -339,7 +340,7 @@ def _plan_key(terrains, speeds_mph, dt, smoothing, chunk_size, memory_mb, device
         h.update(dx.tobytes())
     devs = None if devices is None else tuple(d.id for d in devices)
     return (h.hexdigest(), speeds_mph.tobytes(), float(dt), repr(smoothing), chunk_size,
-            float(memory_mb), devs)
+            float(memory_mb), devs, os.environ.get("RIDEJAX_SWEEP_PADDED", "0"))
 
 
 def _grid_surface(vehicle: Vehicle, terrains: list[Terrain], speeds_mph, *, metric: str,
