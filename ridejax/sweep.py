@@ -220,13 +220,16 @@ class Plan:
     shapes, same statics, only values change.
 
     With the default metrics (streaming) the step count is a runtime value, one per
-    device: each call sorts its runs by length and cuts them into groups of
-    :attr:`group_size` (``chunk_size / n_devices``) runs of near-equal length, a chunk
-    being one group a device, and each group takes its own longest run's steps in its
-    device's own time loop, so a speed sweep executes close to the steps its runs need
-    (:attr:`executed_steps`, :attr:`useful_steps`) and no device waits for a longer
-    group on another.  With a custom ``metric_fn`` (a stored signal, so a static
-    length) every run takes ``n_steps``.
+    group: each call sorts its runs by length and cuts them into groups of
+    :attr:`group_size` (``chunk_size / n_devices``) runs of near-equal length; a chunk
+    (one call of the kernel) holds up to :attr:`slots` groups a device, run one after
+    the other, each taking its own longest run's steps in its device's own time loop,
+    and the groups are dealt to the devices by length (:meth:`schedule`), so a speed
+    sweep executes close to the steps its runs need (:attr:`executed_steps`,
+    :attr:`useful_steps`) and no device idles while another steps a long group.  With a
+    ``chunk_size`` given, :attr:`slots` is 1 (a chunk is one group a device, as asked).
+    With a custom ``metric_fn`` (a stored signal, so a static length) every run takes
+    ``n_steps``.
 
     Args:
         vehicle: the vehicle.
@@ -236,9 +239,11 @@ class Plan:
         dt, smoothing, metric_fn, devices: as :func:`batched_metrics`.
         n_steps: samples per run with a custom ``metric_fn`` (static); default the
             longest run's.  With the default metrics, an upper bound used for sizing.
-        chunk_size: runs per compiled call, rounded up to a multiple of the device
-            count; default from the runs' lengths (:func:`grouped_chunk_size`, given
-            ``speeds_mph``) within ``memory_mb`` (:func:`chunk_size_for`).
+        chunk_size: runs stepped side by side in a call (one group a device), rounded
+            up to a multiple of the device count, and then the runs per call (slots 1);
+            default from the runs' lengths (:func:`grouped_chunk_size`, given
+            ``speeds_mph``) within ``memory_mb`` (:func:`chunk_size_for`), with up to
+            :data:`SLOTS` groups a device a call (:meth:`_slots_for`).
         memory_mb: bound on one chunk's working memory, MB.
         max_batch: the largest number of runs one call will ask for; the chunk is never
             larger than this (rounded up to the device count).

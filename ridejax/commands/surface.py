@@ -83,9 +83,10 @@ def add_parser(sub):
                    help="report the grid interpolation, without re-simulation")
     p.add_argument("--xtol", type=float, default=1e-3,
                    help="refinement tolerance, mph (default 0.001)")
-    p.add_argument("--chunk-size", type=int, help="runs per compiled call (default: "
-                   "chosen from the runs' lengths so that runs of similar length share a "
-                   "chunk, within --memory-mb)")
+    p.add_argument("--chunk-size", type=int, help="runs per compiled call, one group of "
+                   "runs a device (default: chosen from the runs' lengths so that runs of "
+                   "similar length share a group, within --memory-mb, with up to 8 groups "
+                   "a device a call, shared out by length)")
     p.add_argument("--memory-mb", type=float, default=1024.0,
                    help="bound on one chunk's working memory, MB (default 1024): a run "
                         "keeps no time history, so what a chunk holds is its runs' road "
