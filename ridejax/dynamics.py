@@ -612,12 +612,16 @@ def host_cached(table: dict, tree, make):
     For what eager callers build on the host from a vehicle, several times per call
     (the stacked wheels, the validation's stiffest wheels): a second call with the same
     values takes the first result (never written to) instead of building it again.
-    The last :data:`_HOST_KEEP` are kept, the oldest dropped first.
+    The last :data:`_HOST_KEEP` are kept, the oldest dropped first.  A result holding
+    tracers (``make`` called inside a caller's ``jit``: a concrete vehicle closed over)
+    is returned, not kept: a later eager call would get that trace's leaked values.
     """
     key = host_key(tree)
     hit = table.get(key)
     if hit is None:
         hit = make()
+        if _traced(hit):  # made under a caller's trace (jax.numpy): not a host result
+            return hit
         table[key] = hit
         while len(table) > _HOST_KEEP:
             table.pop(next(iter(table)))

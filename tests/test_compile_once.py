@@ -590,3 +590,25 @@ def test_a_kept_static_solve_is_read_not_run_and_a_damaged_one_is_run(tmp_path, 
         assert len(list(tmp_path.glob("_solved-*.result.npz"))) == 2
     finally:
         _aot.set_folder(None)
+
+
+def test_a_linearisation_traced_under_jit_leaves_no_tracer_for_an_eager_one():
+    """``linearised`` of a concrete vehicle closed over inside a ``jax.jit`` trace builds
+    its stiffest wheels with ``jax.numpy`` (tracers); those must not be kept for the
+    host: the eager call after it gives the numbers an eager call gives alone (it raised
+    JAX's UnexpectedTracerError when a test ordering put it after such a trace)."""
+    from ridejax import _aot
+    from ridejax.linear_modes import _STIFF_ARRAYS, linearised
+
+    veh = _more_knots(VEH, 3)  # a vehicle no other test keeps arrays for
+    q0 = np.zeros(4)
+    saved = _aot._FOLDER[0]
+    _aot.set_folder(None)
+    try:
+        jax.jit(lambda: linearised(veh, q0)).lower()
+        assert not any(any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(v))
+                       for v in _STIFF_ARRAYS.values())
+        after = [np.asarray(a) for a in linearised(veh, q0)]
+    finally:
+        _aot.set_folder(saved)
+    assert all(np.all(np.isfinite(a)) for a in after)
