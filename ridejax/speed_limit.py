@@ -66,7 +66,7 @@ from .crossings import (
     peak_metric,
     refine_crossings,
 )
-from .dynamics import EXACT, Smoothing
+from .dynamics import EXACT, Smoothing, host_key
 from .limit_gradient import (
     LimitGradient,
     absorbed_power_continuous_w,
@@ -323,23 +323,16 @@ def surface_plan(vehicle: Vehicle, terrains: Sequence[Terrain], speeds_mph, *, d
 
 
 def _plan_key(terrains, speeds_mph, dt, smoothing, chunk_size, memory_mb, devices):
-    """What a plan is made of, as a hashable key (None: a terrain that is not a plain
-    :class:`~ridejax.terrain.Terrain` of concrete numbers, never reused)."""
-    import hashlib
-
-    h = hashlib.sha256()
-    for t in terrains:
-        if not isinstance(t, Terrain):
-            return None
-        try:
-            e, dx = np.asarray(t.elevation, float), np.asarray(t.spacing, float)
-        except Exception:  # noqa: BLE001 - traced
-            return None
-        h.update(f"{t.name}|{t.label}|{e.shape}|".encode())
-        h.update(e.tobytes())
-        h.update(dx.tobytes())
+    """What a plan is made of, as a hashable key: the terrains'
+    :func:`~ridejax.dynamics.host_key` (structure, names and every profile's bytes) and
+    the settings; None for terrains that cannot be read on the host (traced): never
+    reused."""
+    try:
+        courses = host_key(tuple(terrains))
+    except Exception:  # noqa: BLE001 - traced
+        return None
     devs = None if devices is None else tuple(d.id for d in devices)
-    return (h.hexdigest(), speeds_mph.tobytes(), float(dt), repr(smoothing), chunk_size,
+    return (courses, speeds_mph.tobytes(), float(dt), repr(smoothing), chunk_size,
             float(memory_mb), devs, os.environ.get("RIDEJAX_SWEEP_PADDED", "0"))
 
 
